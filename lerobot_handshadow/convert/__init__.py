@@ -1,0 +1,1 @@
+"""RealSense ``.bag`` → LeRobotDataset conversion, one module per pipeline stage."""

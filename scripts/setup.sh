@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# One-time (and idempotent) set-up on a fresh machine: a Python >= 3.12 venv with everything,
+# MediaPipe installed without clobbering OpenCV, and the MediaPipe hand model provisioned.
+# A second run with nothing changed returns in seconds.
+#   HANDSHADOW_VENV   venv location (default: <repo>/.venv)
+#   HANDSHADOW_PYTHON interpreter to use (default: the newest python >= 3.12 found)
+#   HANDSHADOW_CACHE  model cache (default: ~/.cache/lerobot_handshadow)
+set -euo pipefail
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="${HANDSHADOW_VENV:-$repo/.venv}"
+mediapipe_req="mediapipe==0.10.21"
+
+is_new_enough() { "$1" -c 'import sys; sys.exit(sys.version_info < (3, 12))' 2>/dev/null; }
+
+find_python() {
+  local c
+  if [[ -n "${HANDSHADOW_PYTHON:-}" ]]; then echo "$HANDSHADOW_PYTHON"; return; fi
+  for c in python3.14 python3.13 python3.12 python3 python; do
+    if command -v "$c" >/dev/null && is_new_enough "$(command -v "$c")"; then command -v "$c"; return; fi
+  done
+  # pyenv / uv / system installs that are not on PATH
+  for c in $(ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.1[2-9]*/bin/python3 \
+                  "$HOME"/.local/share/uv/python/cpython-3.1[2-9]*/bin/python3 \
+                  /usr/local/bin/python3.1[2-9] /usr/bin/python3.1[2-9] 2>/dev/null | sort -rV); do
+    if is_new_enough "$c"; then echo "$c"; return; fi
+  done
+  echo "error: no Python >= 3.12 found (LeRobot >= 0.5 needs it); set HANDSHADOW_PYTHON" >&2
+  exit 1
+}
+
+stamp="$venv/.handshadow-setup"
+want="$(cat "$repo/pyproject.toml" "$repo/scripts/setup.sh" | sha256sum | cut -d' ' -f1)"
+if [[ -f "$stamp" && "$(cat "$stamp")" == "$want" ]] \
+   && "$venv/bin/python" -m lerobot_handshadow.convert.hand_model --check >/dev/null 2>&1; then
+  echo "setup: up to date ($venv)"
+  exit 0
+fi
+
+if [[ ! -x "$venv/bin/python" ]]; then
+  py="$(find_python)"
+  echo "setup: creating $venv with $py ($("$py" --version))"
+  "$py" -m venv "$venv"
+fi
+pip=("$venv/bin/python" -m pip --disable-pip-version-check)
+"${pip[@]}" install -q --upgrade pip
+echo "setup: installing lerobot_handshadow and its dependencies (first time: several minutes)"
+"${pip[@]}" install -q -e "$repo[dev,viz]"
+# mediapipe pins opencv-contrib-python, which would overwrite opencv-python-headless's cv2:
+# install it alone; its real runtime dependencies are in pyproject.toml.
+"${pip[@]}" install -q --no-deps "$mediapipe_req"
+"$venv/bin/python" -c 'import cv2, mediapipe, lerobot, pybullet, rosbags' 
+echo "setup: provisioning the MediaPipe hand model"
+"$venv/bin/python" -m lerobot_handshadow.convert.hand_model
+echo "$want" > "$stamp"
+echo "setup: done ($venv)"

@@ -1,0 +1,59 @@
+"""Shared fixtures: the read-only ``../shared`` material (skips cleanly when absent)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
+os.environ.setdefault("WANDB_MODE", "disabled")
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("HANDSHADOW_SHARED", REPO.parent / "shared"))
+
+
+def _shared_path(relative: str) -> Path:
+    path = SHARED / relative
+    if not path.exists():
+        pytest.skip(f"{path} is absent: the read-only ../shared material is only beside CI checkouts")
+    return path
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    return _shared_path(".")
+
+
+@pytest.fixture(scope="session")
+def sdk_bag() -> Path:
+    """The real RealSense SDK recording (2 depth frames, 1 colour frame, no hand)."""
+    return _shared_path("data/realsense/single_depth_color_640x480.bag")
+
+
+@pytest.fixture(scope="session")
+def hand_video() -> Path:
+    """A real right-hand video, 621 frames, 1280×720, 30 fps, no depth."""
+    return _shared_path("data/hands/human_hand_video.mp4")
+
+
+@pytest.fixture(scope="session")
+def thumbs_up() -> tuple[Path, Path]:
+    """A real thumbs-up photo and MediaPipe's expected landmarks for it."""
+    return _shared_path("data/hands/thumbs-up.png"), _shared_path("data/hands/thumbs-up.landmarks.json")
+
+
+@pytest.fixture(scope="session")
+def official_urdf() -> Path:
+    """The official SO-101 URDF with its STL meshes."""
+    return _shared_path("robots/so101/so101_new_calib.urdf")
+
+
+@pytest.fixture(scope="session")
+def hand_model_path() -> Path:
+    """The provisioned MediaPipe hand_landmarker.task (scripts/setup.sh provisions it)."""
+    from lerobot_handshadow.convert.hand_model import ensure_hand_model
+
+    return ensure_hand_model()
