@@ -1,0 +1,299 @@
+"""Temporal filters for tracks shaped ``(T, ...)`` (landmarks in px or m, joint angles in rad).
+
+Every offline filter takes the signal ``x`` of shape ``(T, ...)`` and a ``(T,)`` bool ``valid``
+mask. Invalid frames (and NaN elements inside valid frames) never enter a filter: each run of
+consecutive valid samples of an element is filtered on its own, and invalid samples stay NaN in
+the output. Filters act on every scalar channel independently, so units pass through unchanged.
+
+* :func:`ema` — the paper's causal exponential moving average (α = 0.8 on landmarks, 0.5 on
+  joints). It lags: ``(1 − α) / α`` frames for a ramp.
+* :func:`zero_lag_smooth` — the offline default: a 2nd-order Butterworth low-pass run forward and
+  backward (zero phase, no lag), with odd-reflection padding and steady-state initial conditions
+  so segment edges do not droop.
+* :class:`OneEuroFilter` — a causal, adaptive streaming filter (Casiez et al., CHI 2012) for a
+  live mode: little jitter when still, little lag when moving.
+* :class:`SmoothingConfig` + :func:`smooth` — choose one of the above by configuration.
+* :func:`estimate_lag_frames` — how many frames a filtered track trails its input.
+
+The recursions are sequential in time but vectorised over all channels.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+SmoothingMethod = Literal["zero_lag", "ema", "one_euro", "none"]
+
+
+def valid_runs(valid: np.ndarray) -> np.ndarray:
+    """``(K, 2)`` int array of ``[start, stop)`` index pairs of the runs of True in a 1-D mask."""
+    mask = np.asarray(valid, dtype=bool).ravel()
+    edges = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
+    return np.stack((np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)), axis=1)
+
+
+def _check_track(x: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x = np.asarray(x, dtype=np.float64)
+    valid = np.asarray(valid, dtype=bool)
+    if x.ndim == 0:
+        raise ValueError("x must have a time axis: expected shape (T, ...), got a scalar")
+    if valid.shape != (x.shape[0],):
+        raise ValueError(f"valid must have shape ({x.shape[0]},), one flag per frame of x, got {valid.shape}")
+    return x, valid
+
+
+def map_valid_runs(
+    x: np.ndarray, valid: np.ndarray, fn: Callable[[np.ndarray, slice], np.ndarray]
+) -> np.ndarray:
+    """Apply ``fn(x_run, frames)`` to every run of consecutive valid samples.
+
+    ``x_run`` is ``(L, N)``: the ``N`` flattened channels that share the same validity pattern,
+    over the frames ``frames``; ``fn`` returns an array of the same shape. Channels with the
+    same pattern (the usual case: all of them) are processed together. Returns ``x``'s shape,
+    NaN where a sample was invalid.
+    """
+    x, valid = _check_track(x, valid)
+    T = x.shape[0]
+    flat = x.reshape(T, -1)
+    out = np.full_like(flat, np.nan)
+    if flat.size == 0:
+        return out.reshape(x.shape)
+    mask = valid[:, None] & np.isfinite(flat)
+    patterns, inverse = np.unique(mask, axis=1, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    for group in range(patterns.shape[1]):
+        cols = np.flatnonzero(inverse == group)
+        for start, stop in valid_runs(patterns[:, group]):
+            frames = slice(int(start), int(stop))
+            out[frames, cols] = fn(flat[frames, cols], frames)
+    return out.reshape(x.shape)
+
+
+def _dc_initial_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """State of a transposed direct-form-II filter at rest under a constant unit input."""
+    gain = b.sum() / a.sum()
+    return np.cumsum((b[1:] - a[1:] * gain)[::-1])[::-1]
+
+
+def _lfilter(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """IIR filter ``(b, a)`` (``a[0] == 1``) along axis 0 of ``(L, N)``, started at rest at ``x[0]``."""
+    z = _dc_initial_state(b, a)[:, None] * x[0]
+    y = np.empty_like(x)
+    for n in range(x.shape[0]):
+        y[n] = b[0] * x[n] + z[0]
+        z_next = b[1:, None] * x[n] - a[1:, None] * y[n]
+        z_next[:-1] += z[1:]
+        z = z_next
+    return y
+
+
+def ema(x: np.ndarray, valid: np.ndarray, alpha: float) -> np.ndarray:
+    """Causal EMA ``y_t = α·x_t + (1 − α)·y_{t−1}``, restarted at ``y = x`` on each valid run.
+
+    ``alpha`` in (0, 1]: 1 is no smoothing. Units and shape of ``x`` (``(T, ...)``) are kept.
+    """
+    if not 0.0 < alpha <= 1.0:
+        raise ValueError(f"ema alpha must be in (0, 1], got {alpha}")
+    b = np.array([alpha, 0.0])
+    a = np.array([1.0, alpha - 1.0])
+    return map_valid_runs(x, valid, lambda run, _frames: _lfilter(b, a, run))
+
+
+def butterworth2(cutoff_hz: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Digital 2nd-order Butterworth low-pass ``(b, a)`` (bilinear transform, pre-warped)."""
+    if not 0.0 < cutoff_hz < fps / 2.0:
+        raise ValueError(f"cutoff_hz must be in (0, fps/2) = (0, {fps / 2.0:g}) Hz, got {cutoff_hz:g} Hz")
+    k = math.tan(math.pi * cutoff_hz / fps)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    b = np.array([b0, 2.0 * b0, b0])
+    a = np.array([1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm])
+    return b, a
+
+
+def _filtfilt(b: np.ndarray, a: np.ndarray, x: np.ndarray, pad: int) -> np.ndarray:
+    """Zero-phase forward-backward filtering of ``(L, N)``.
+
+    The line through the run's end samples is removed first and added back after, and the
+    residual (zero at both ends) is extended by odd reflection: straight lines pass exactly and
+    the ends carry no start-up transient.
+    """
+    length = x.shape[0]
+    if length < 3:
+        return x.copy()
+    line = x[0] + (x[-1] - x[0]) * np.linspace(0.0, 1.0, length)[:, None]
+    r = x - line
+    pad = min(pad, length - 1)
+    r = np.concatenate((-r[pad:0:-1], r, -r[-2 : -pad - 2 : -1]))
+    y = _lfilter(b, a, r)
+    y = _lfilter(b, a, y[::-1])[::-1]
+    return y[pad : pad + length] + line
+
+
+def zero_lag_smooth(x: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
+    """Non-causal, zero-phase low-pass of a constant-rate track ``(T, ...)`` sampled at ``fps``.
+
+    Forward-backward 2nd-order Butterworth: the combined response is −6 dB at ``cutoff_hz`` and
+    has no phase lag. Each valid run is detrended by the line through its end samples and padded
+    by odd reflection (one cutoff period, at most the run length − 1): straight-line motion
+    passes unchanged up to the run's edges, whose end samples stay at their raw values (as with
+    any odd-padded forward-backward filter). Runs of one or two samples are returned as they are.
+    """
+    if fps <= 0.0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    b, a = butterworth2(cutoff_hz, fps)
+    pad = math.ceil(fps / cutoff_hz)
+    return map_valid_runs(x, valid, lambda run, _frames: _filtfilt(b, a, run, pad))
+
+
+def _smoothing_factor(cutoff_hz: np.ndarray | float, dt_s: float) -> np.ndarray | float:
+    tau_s = 1.0 / (2.0 * math.pi * cutoff_hz)
+    return 1.0 / (1.0 + tau_s / dt_s)
+
+
+class OneEuroFilter:
+    """Causal one-euro filter over arrays of any fixed shape, one sample per call.
+
+    Per element, the cutoff rises with the filtered speed: ``f_c = min_cutoff_hz +
+    beta·|dx/dt|``, so ``beta`` is in Hz per (unit of x / s). Elements that are NaN are output
+    as NaN and restart their state when they come back; :meth:`reset` restarts everything
+    (e.g. when the hand is lost).
+    """
+
+    def __init__(self, min_cutoff_hz: float = 1.0, beta: float = 0.0, d_cutoff_hz: float = 1.0) -> None:
+        if min_cutoff_hz <= 0.0 or d_cutoff_hz <= 0.0 or beta < 0.0:
+            raise ValueError(
+                "OneEuroFilter needs min_cutoff_hz > 0, d_cutoff_hz > 0 and beta >= 0, got "
+                f"min_cutoff_hz={min_cutoff_hz}, d_cutoff_hz={d_cutoff_hz}, beta={beta}"
+            )
+        self.min_cutoff_hz = min_cutoff_hz
+        self.beta = beta
+        self.d_cutoff_hz = d_cutoff_hz
+        self.reset()
+
+    def reset(self) -> None:
+        self._x_hat: np.ndarray | None = None
+        self._dx_hat: np.ndarray | None = None
+        self._t_s: float | None = None
+
+    def __call__(self, x: np.ndarray, t_s: float) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if self._x_hat is None or self._dx_hat is None or self._t_s is None:
+            self._x_hat, self._dx_hat, self._t_s = x.copy(), np.zeros_like(x), t_s
+            return x.copy()
+        if x.shape != self._x_hat.shape:
+            raise ValueError(f"OneEuroFilter got shape {x.shape} after {self._x_hat.shape}; reset() first")
+        dt_s = t_s - self._t_s
+        if dt_s <= 0.0:
+            raise ValueError(f"OneEuroFilter needs increasing t_s: got {t_s} after {self._t_s}")
+        finite = np.isfinite(x)
+        restart = finite & ~np.isfinite(self._x_hat)
+        dx = np.where(restart, 0.0, (x - self._x_hat) / dt_s)
+        dx_hat = self._dx_hat + _smoothing_factor(self.d_cutoff_hz, dt_s) * (dx - self._dx_hat)
+        dx_hat = np.where(restart, 0.0, dx_hat)
+        alpha = _smoothing_factor(self.min_cutoff_hz + self.beta * np.abs(dx_hat), dt_s)
+        x_hat = np.where(restart, x, self._x_hat + alpha * (x - self._x_hat))
+        self._x_hat = np.where(finite, x_hat, np.nan)
+        self._dx_hat = np.where(finite, dx_hat, 0.0)
+        self._t_s = t_s
+        return self._x_hat.copy()
+
+
+def one_euro(
+    x: np.ndarray, valid: np.ndarray, t_s: np.ndarray, min_cutoff_hz: float, beta: float, d_cutoff_hz: float
+) -> np.ndarray:
+    """Run :class:`OneEuroFilter` causally over a recorded track ``(T, ...)``, restarting per valid run."""
+
+    def run_filter(run: np.ndarray, frames: slice) -> np.ndarray:
+        f = OneEuroFilter(min_cutoff_hz, beta, d_cutoff_hz)
+        return np.stack([f(sample, float(t)) for sample, t in zip(run, t_s[frames], strict=True)])
+
+    return map_valid_runs(x, valid, run_filter)
+
+
+@dataclass
+class SmoothingConfig:
+    """Which temporal filter :func:`smooth` applies, and its parameters."""
+
+    method: SmoothingMethod = "zero_lag"
+    """``zero_lag`` (offline default), ``ema`` (the paper), ``one_euro`` (causal) or ``none``."""
+    cutoff_hz: float = 6.0
+    """zero_lag: −6 dB frequency of the forward-backward Butterworth."""
+    ema_alpha: float = 0.8
+    """ema: weight of the new sample (the paper: 0.8 for landmarks, 0.5 for joints)."""
+    one_euro_min_cutoff_hz: float = 1.0
+    """one_euro: cutoff when still (lower = less jitter, more lag)."""
+    one_euro_beta: float = 0.05
+    """one_euro: cutoff increase per unit/s of speed (depends on the unit of x)."""
+    one_euro_d_cutoff_hz: float = 1.0
+    """one_euro: cutoff of the speed estimate."""
+
+    def __post_init__(self) -> None:
+        methods = ("zero_lag", "ema", "one_euro", "none")
+        if self.method not in methods:
+            raise ValueError(f"SmoothingConfig.method must be one of {methods}, got {self.method!r}")
+
+
+def smooth(x: np.ndarray, valid: np.ndarray, t_s: np.ndarray, config: SmoothingConfig) -> np.ndarray:
+    """Smooth a constant-rate track ``(T, ...)`` (timestamps ``t_s`` (T,), s) as ``config`` says."""
+    x, valid = _check_track(x, valid)
+    t_s = np.asarray(t_s, dtype=np.float64)
+    if t_s.shape != (x.shape[0],):
+        raise ValueError(f"t_s must have shape ({x.shape[0]},) like x's first axis, got {t_s.shape}")
+    dt_s = np.diff(t_s)
+    if np.any(dt_s <= 0.0):
+        bad = int(np.flatnonzero(dt_s <= 0.0)[0])
+        raise ValueError(f"t_s must increase strictly: t_s[{bad + 1}]={t_s[bad + 1]} after {t_s[bad]}")
+    if config.method == "none":
+        return np.where(valid.reshape((-1,) + (1,) * (x.ndim - 1)), x, np.nan)
+    if config.method == "ema":
+        return ema(x, valid, config.ema_alpha)
+    if config.method == "one_euro":
+        return one_euro(
+            x, valid, t_s, config.one_euro_min_cutoff_hz, config.one_euro_beta, config.one_euro_d_cutoff_hz
+        )
+    if len(t_s) < 2:
+        return np.where(valid.reshape((-1,) + (1,) * (x.ndim - 1)), x, np.nan)
+    return zero_lag_smooth(x, valid, 1.0 / float(np.median(dt_s)), config.cutoff_hz)
+
+
+def estimate_lag_frames(
+    reference: np.ndarray,
+    filtered: np.ndarray,
+    max_shift_frames: float = 5.0,
+    resolution_frames: float = 0.01,
+) -> float:
+    """Time shift (frames) that best aligns ``filtered`` with ``reference`` (both ``(T, ...)``).
+
+    Returns the ``s`` minimising the mean squared difference between ``filtered[t]`` and
+    ``reference`` linearly interpolated at ``t − s``, over samples finite in both; positive
+    when ``filtered`` trails ``reference``. Searched on a grid of ``resolution_frames`` within
+    ``±max_shift_frames``.
+    """
+    ref = np.asarray(reference, dtype=np.float64)
+    out = np.asarray(filtered, dtype=np.float64)
+    if ref.shape != out.shape or ref.ndim == 0:
+        raise ValueError(f"reference and filtered need the same (T, ...) shape, got {ref.shape}, {out.shape}")
+    T = ref.shape[0]
+    ref, out = ref.reshape(T, -1), out.reshape(T, -1)
+    t = np.arange(T, dtype=np.float64)
+    shifts = np.arange(-max_shift_frames, max_shift_frames + resolution_frames / 2.0, resolution_frames)
+    cost = np.full(shifts.shape, np.inf)
+    for k, shift in enumerate(shifts):
+        src = t - shift
+        inside = (src >= 0.0) & (src <= T - 1)
+        i0 = np.clip(np.floor(src).astype(int), 0, max(T - 2, 0))
+        frac = (src - i0)[:, None]
+        shifted = (1.0 - frac) * ref[i0] + frac * ref[np.minimum(i0 + 1, T - 1)]
+        err = np.where(inside[:, None], out - shifted, np.nan)
+        used = np.isfinite(err)
+        if used.any():
+            cost[k] = float(np.mean(err[used] ** 2))
+    if not np.isfinite(cost).any():
+        raise ValueError("reference and filtered have no overlapping finite samples")
+    return float(shifts[int(np.argmin(cost))])
