@@ -8,7 +8,7 @@
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${HANDSHADOW_VENV:-$repo/.venv}"
-mediapipe_req="mediapipe==0.10.21"
+mediapipe_req="mediapipe==1.2.3"
 
 is_new_enough() { "$1" -c 'import sys; sys.exit(sys.version_info < (3, 12))' 2>/dev/null; }
 
@@ -42,13 +42,12 @@ if [[ ! -x "$venv/bin/python" ]]; then
   "$py" -m venv "$venv"
 fi
 pip=("$venv/bin/python" -m pip --disable-pip-version-check)
-"${pip[@]}" install -q --upgrade pip
 echo "setup: installing lerobot_handshadow and its dependencies (first time: several minutes)"
 "${pip[@]}" install -q -e "$repo[dev,viz]"
 # mediapipe pins opencv-contrib-python, which would overwrite opencv-python-headless's cv2:
 # install it alone; its real runtime dependencies are in pyproject.toml.
 "${pip[@]}" install -q --no-deps "$mediapipe_req"
-"$venv/bin/python" -c 'import cv2, mediapipe, lerobot, pybullet, rosbags' 
+"$venv/bin/python" -c 'import cv2, mediapipe, lerobot, pybullet, rosbags'
 echo "setup: provisioning the MediaPipe hand model"
 "$venv/bin/python" -m lerobot_handshadow.convert.hand_model
 echo "$want" > "$stamp"
