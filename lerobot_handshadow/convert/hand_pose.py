@@ -1,0 +1,132 @@
+"""Target gripper pose from 3-D hand landmarks (the paper's construction + a fixed hand→tool map).
+
+Hand frame (paper, REFERENCE §1 step 4), from landmarks in any frame (here the base frame, m):
+
+* centre ``c`` = midpoint of thumb MCP (2) and index MCP (5);
+* ``e1 = norm(P5 − P2)`` — thumb → index, the jaw-opening direction;
+* ``d = norm(u_thumb + u_index)`` with unit vectors MCP → tip (2→4, 5→8); fallback when a tip is
+  missing: ``d = norm(c − wrist)``;
+* ``e3 = norm(e1 × d)``, ``e2 = e3 × e1`` — ``e2`` is the approach direction (``d`` made ⟂ ``e1``).
+
+SO-101 ``gripper_frame_link`` (the IK tool frame, official URDF): ``z`` = approach; the moving jaw
+turns about tool ``−y`` and sits on the tool ``−x`` side, so the jaws open along tool ``x``
+(at q = 0: z = base +x, x ≈ base −z, moving jaw on top). The fixed map ``R_HAND_TOOL`` sends
+
+    tool x = e1 (thumb → index),  tool z = e2 (approach),  tool y = z × x = −e3,
+
+i.e. the thumb plays the moving jaw and the index the fixed jaw: a right hand in a thumb-up
+"handshake" pinch asks for wrist roll ≈ 0 and a palm-down pinch for roll ≈ −90°, both well inside
+the roll range (±160°). ``thumb_jaw="fixed"`` turns the map by 180° about the approach.
+Using ``[e1 e2 e3]`` directly as the tool orientation (the reference implementation's omission)
+is 90° off for a hand posed like the gripper.
+
+The tool point is ``c + R_base_tool @ tool_offset_m``: the offset (tool frame, m) moves the target
+from the knuckles to the pinch point between thumb and index tips, where the gripper frame sits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from lerobot_handshadow.types import NUM_LANDMARKS
+
+WRIST, THUMB_MCP, THUMB_TIP, INDEX_MCP, INDEX_TIP = 0, 2, 4, 5, 8
+
+R_HAND_TOOL = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+"""Columns: the tool axes x, y, z expressed in the hand frame [e1 e2 e3] (x = e1, y = −e3, z = e2)."""
+R_ROLL_180 = np.diag([-1.0, -1.0, 1.0])
+"""180° about the tool z (approach) axis."""
+
+
+@dataclass(frozen=True)
+class HandPoseConfig:
+    """How a hand becomes a gripper target pose."""
+
+    tool_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.06)
+    """Tool point relative to the MCP midpoint, in the tool frame (m). Default: 60 mm along the
+    approach, about the distance from the thumb/index knuckle midpoint to the pad-to-pad pinch
+    point of an adult hand (62 mm in ``synthetic_hand``), where the held object is; (0, 0, 0) is
+    the paper's target (the knuckle midpoint)."""
+    thumb_jaw: Literal["moving", "fixed"] = "moving"
+    """Which SO-101 jaw the thumb plays (see the module docstring)."""
+    min_mcp_distance_m: float = 0.01
+    """Thumb/index MCPs closer than this give no target (degenerate detection)."""
+    min_sin_angle: float = 0.05
+    """``e1`` and ``d`` closer to parallel than asin(0.05) ≈ 3° give no target."""
+
+
+@dataclass(frozen=True)
+class TargetPose:
+    """A gripper target in the base frame."""
+
+    T_base_tool: np.ndarray
+    """(4, 4) requested ``gripper_frame_link`` pose (m)."""
+    center_base_m: np.ndarray
+    """(3,) MCP midpoint (the paper's target position; vertex of the gripper angle)."""
+    R_base_hand: np.ndarray
+    """(3, 3) hand frame [e1 e2 e3]."""
+    used_wrist_fallback: bool
+    """``d`` came from wrist → centre because a fingertip was missing."""
+
+
+def hand_tool_rotation(thumb_jaw: Literal["moving", "fixed"] = "moving") -> np.ndarray:
+    """``R_hand_tool`` (3, 3) for the chosen thumb ↔ jaw correspondence."""
+    if thumb_jaw == "moving":
+        return R_HAND_TOOL
+    if thumb_jaw == "fixed":
+        return R_HAND_TOOL @ R_ROLL_180
+    raise ValueError(f"HandPoseConfig.thumb_jaw must be 'moving' or 'fixed', got {thumb_jaw!r}")
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
+    n = float(np.sqrt(v @ v))
+    return (v / n if n > 0.0 else v), n
+
+
+def hand_frame(
+    p_m: np.ndarray, valid: np.ndarray, config: HandPoseConfig = HandPoseConfig()
+) -> tuple[np.ndarray, np.ndarray, bool] | None:
+    """The paper's hand frame from landmarks ``p_m`` (21, 3) in any frame: ``(c, R = [e1 e2 e3],
+    used_wrist_fallback)``, or None when the MCPs are missing or the frame is degenerate."""
+    if p_m.shape != (NUM_LANDMARKS, 3) or valid.shape != (NUM_LANDMARKS,):
+        raise ValueError(f"expected landmarks (21, 3) and valid (21,), got {p_m.shape} and {valid.shape}")
+    if not (valid[THUMB_MCP] and valid[INDEX_MCP]):
+        return None
+    p2, p5 = p_m[THUMB_MCP], p_m[INDEX_MCP]
+    c = 0.5 * (p2 + p5)
+    e1, width = _unit(p5 - p2)
+    if width < config.min_mcp_distance_m:
+        return None
+    fallback = not (valid[THUMB_TIP] and valid[INDEX_TIP])
+    if not fallback:
+        u_thumb, _ = _unit(p_m[THUMB_TIP] - p2)
+        u_index, _ = _unit(p_m[INDEX_TIP] - p5)
+        d, _ = _unit(u_thumb + u_index)
+    elif valid[WRIST]:
+        d, _ = _unit(c - p_m[WRIST])
+    else:
+        return None
+    e3, sin_angle = _unit(np.cross(e1, d))
+    if sin_angle < config.min_sin_angle:
+        return None
+    e2 = np.cross(e3, e1)
+    return c, np.stack([e1, e2, e3], axis=1), fallback
+
+
+def gripper_target_from_landmarks(
+    p_base_m: np.ndarray, valid: np.ndarray, config: HandPoseConfig = HandPoseConfig()
+) -> TargetPose | None:
+    """Requested ``gripper_frame_link`` pose for one hand (landmarks (21, 3) in the base frame, m),
+    or None when no target can be built (thumb/index MCP missing, degenerate hand)."""
+    frame = hand_frame(p_base_m, valid, config)
+    if frame is None:
+        return None
+    c, R_base_hand, fallback = frame
+    R_base_tool = R_base_hand @ hand_tool_rotation(config.thumb_jaw)
+    T = np.eye(4)
+    T[:3, :3] = R_base_tool
+    T[:3, 3] = c + R_base_tool @ np.asarray(config.tool_offset_m, dtype=np.float64)
+    return TargetPose(T_base_tool=T, center_base_m=c, R_base_hand=R_base_hand, used_wrist_fallback=fallback)
