@@ -229,7 +229,7 @@ class SmoothingConfig:
     one_euro_min_cutoff_hz: float = 1.0
     """one_euro: cutoff when still (lower = less jitter, more lag)."""
     one_euro_beta: float = 0.05
-    """one_euro: cutoff increase per unit/s of speed (depends on the unit of x)."""
+    """one_euro: cutoff increase (Hz) per unit/s of speed; suits pixels, use ≈ 10 for metres."""
     one_euro_d_cutoff_hz: float = 1.0
     """one_euro: cutoff of the speed estimate."""
 
@@ -268,12 +268,14 @@ def estimate_lag_frames(
     max_shift_frames: float = 5.0,
     resolution_frames: float = 0.01,
 ) -> float:
-    """Time shift (frames) that best aligns ``filtered`` with ``reference`` (both ``(T, ...)``).
+    """Time shift (frames) by which ``filtered`` trails ``reference`` (both ``(T, ...)``).
 
-    Returns the ``s`` minimising the mean squared difference between ``filtered[t]`` and
-    ``reference`` linearly interpolated at ``t − s``, over samples finite in both; positive
-    when ``filtered`` trails ``reference``. Searched on a grid of ``resolution_frames`` within
-    ``±max_shift_frames``.
+    Returns the ``s`` minimising the mean squared difference between ``reference[t]`` and
+    ``filtered`` linearly interpolated at ``t + s``, searched on a grid of ``resolution_frames``
+    within ``±max_shift_frames``; positive when ``filtered`` lags. The smooth ``filtered`` track
+    is the one interpolated (interpolating a noisy one would favour half-frame shifts), and the
+    same samples are compared at every shift: frames ``t`` where ``reference[t]`` and
+    ``filtered[t − m … t + m]`` are finite, ``m = ceil(max_shift_frames) + 1``.
     """
     ref = np.asarray(reference, dtype=np.float64)
     out = np.asarray(filtered, dtype=np.float64)
@@ -281,19 +283,26 @@ def estimate_lag_frames(
         raise ValueError(f"reference and filtered need the same (T, ...) shape, got {ref.shape}, {out.shape}")
     T = ref.shape[0]
     ref, out = ref.reshape(T, -1), out.reshape(T, -1)
-    t = np.arange(T, dtype=np.float64)
-    shifts = np.arange(-max_shift_frames, max_shift_frames + resolution_frames / 2.0, resolution_frames)
-    cost = np.full(shifts.shape, np.inf)
+    m = math.ceil(max_shift_frames) + 1
+    finite_out = np.isfinite(out).all(axis=1)
+    window_ok = np.zeros(T, dtype=bool)
+    if 2 * m < T:
+        bad = np.concatenate(([0], np.cumsum(~finite_out)))
+        window_ok[m : T - m] = (bad[2 * m + 1 :] - bad[: T - 2 * m]) == 0
+    use = window_ok & np.isfinite(ref).all(axis=1)
+    if not use.any():
+        raise ValueError(
+            f"no frame of reference has filtered finite within ±{m} frames around it (T={T}): "
+            "the tracks are too short or too sparse to estimate a lag"
+        )
+    t = np.flatnonzero(use).astype(np.float64)
+    n_steps = math.floor(max_shift_frames / resolution_frames)
+    shifts = np.arange(-n_steps, n_steps + 1) * resolution_frames
+    cost = np.empty(shifts.shape)
     for k, shift in enumerate(shifts):
-        src = t - shift
-        inside = (src >= 0.0) & (src <= T - 1)
-        i0 = np.clip(np.floor(src).astype(int), 0, max(T - 2, 0))
+        src = t + shift
+        i0 = np.floor(src).astype(int)
         frac = (src - i0)[:, None]
-        shifted = (1.0 - frac) * ref[i0] + frac * ref[np.minimum(i0 + 1, T - 1)]
-        err = np.where(inside[:, None], out - shifted, np.nan)
-        used = np.isfinite(err)
-        if used.any():
-            cost[k] = float(np.mean(err[used] ** 2))
-    if not np.isfinite(cost).any():
-        raise ValueError("reference and filtered have no overlapping finite samples")
-    return float(shifts[int(np.argmin(cost))])
+        shifted = (1.0 - frac) * out[i0] + frac * out[i0 + 1]
+        cost[k] = np.mean((ref[use] - shifted) ** 2)
+    return round(float(shifts[int(np.argmin(cost))]), 9)
