@@ -1,0 +1,89 @@
+"""Run ``lerobot-record`` exactly as typed, with the ``so101_follower``'s servo bus replaced by a fake.
+
+As LeRobot's own tests do, ``lerobot.robots.so_follower.so_follower.FeetechMotorsBus`` is patched
+with an in-memory bus and ``SOFollower.configure`` with a no-op; everything else (plugin discovery,
+argument parsing, the record loop, the dataset writer) is the real LeRobot. The fake bus is an
+ideal servo: its present position becomes each goal written. Every ``sync_write`` / ``write`` is
+appended as one JSON line to ``$HANDSHADOW_BUS_LOG``; the present position at connect is
+``$HANDSHADOW_BUS_START`` (JSON list of the 6 motor values in action units).
+
+    python tests/launchers/record_mock_follower.py [--servo-profile] <lerobot-record flags>
+
+``--servo-profile`` runs ``python -m lerobot_handshadow.robot.servo_profile record`` instead.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+from collections.abc import Iterator
+from unittest.mock import patch
+
+
+class FakeFeetechBus:
+    """The subset of ``FeetechMotorsBus`` that ``SOFollower`` uses, logging every write."""
+
+    def __init__(self, port: str, motors: dict, calibration: dict | None = None, **_: object) -> None:
+        self.port, self.motors, self.calibration = port, motors, calibration
+        self.is_connected = False
+        self.is_calibrated = True
+        start = json.loads(os.environ["HANDSHADOW_BUS_START"])
+        self.present = dict(zip(motors, map(float, start), strict=True))
+        self._log = open(os.environ["HANDSHADOW_BUS_LOG"], "a")  # noqa: SIM115 (closed at disconnect)
+
+    def _record(self, **entry: object) -> None:
+        self._log.write(json.dumps(entry) + "\n")
+        self._log.flush()
+
+    def connect(self, handshake: bool = True) -> None:
+        self.is_connected = True
+
+    def disconnect(self, disable_torque: bool = True) -> None:
+        self.is_connected = False
+        self._log.close()
+
+    def sync_read(self, data_name: str, motors: object = None, **_: object) -> dict[str, float]:
+        if data_name != "Present_Position":
+            raise NotImplementedError(data_name)
+        return dict(self.present)
+
+    def sync_write(self, data_name: str, values: dict[str, float], **_: object) -> None:
+        self._record(op="sync_write", data=data_name, values={k: float(v) for k, v in values.items()})
+        if data_name == "Goal_Position":
+            self.present.update(values)
+
+    def write(self, data_name: str, motor: str, value: float, **_: object) -> None:
+        self._record(op="write", data=data_name, motor=motor, value=value)
+
+    @contextlib.contextmanager
+    def torque_disabled(self, motors: object = None) -> Iterator[None]:
+        self._record(op="torque", enabled=False)
+        yield
+        self._record(op="torque", enabled=True)
+
+
+def main() -> None:
+    from lerobot.robots.so_follower.so_follower import SOFollower
+
+    args = sys.argv[1:]
+    use_profile = "--servo-profile" in args
+    args = [a for a in args if a != "--servo-profile"]
+    with (
+        patch("lerobot.robots.so_follower.so_follower.FeetechMotorsBus", FakeFeetechBus),
+        patch.object(SOFollower, "configure", lambda self: None),
+    ):
+        if use_profile:
+            from lerobot_handshadow.robot.servo_profile import main as servo_profile_main
+
+            servo_profile_main(["record", *args])
+        else:
+            from lerobot.scripts.lerobot_record import main as record_main
+
+            sys.argv = ["lerobot-record", *args]
+            record_main()
+
+
+if __name__ == "__main__":
+    main()
