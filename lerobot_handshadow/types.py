@@ -97,6 +97,9 @@ class RGBDFrame:
     """Capture time of the colour image, seconds since the recording's first frame."""
     t_depth_s: float
     """Capture time of the depth image paired with it (nearest in time)."""
+    depth_raw: np.ndarray | None = None
+    """(Hd, Wd) uint16 raw depth codes of the paired depth image, in the depth camera's own
+    image grid (metres = code · depth units; 0 = no depth), or None without depth."""
 
 
 @dataclass

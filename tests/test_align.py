@@ -1,0 +1,251 @@
+"""Depth → colour alignment against analytic scenes, recorded with the SDK-layout writer."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from lerobot_handshadow.convert.align import (
+    DepthAligner,
+    distort_normalized,
+    pixel_rays,
+    project_points,
+    undistort_normalized,
+)
+from lerobot_handshadow.convert.bag_reader import open_recording
+from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
+from lerobot_handshadow.types import Intrinsics, RigidTransform
+
+# A 424x240 depth stream and a distorted 640x480 colour stream (D4xx-like), 15 mm apart.
+DEPTH = Intrinsics(424, 240, 211.6, 211.4, 213.1, 119.6, "brown_conrady", (0.0, 0.0, 0.0, 0.0, 0.0))
+COLOR = Intrinsics(640, 480, 613.2, 613.4, 319.9, 239.2, "brown_conrady", (-0.05, 0.06, 5e-4, -3e-4, -0.02))
+COLOR_PINHOLE = Intrinsics(640, 480, 613.2, 613.4, 319.9, 239.2)
+DEPTH_TO_COLOR = RigidTransform(
+    cv2.Rodrigues(np.array([0.004, -0.006, 0.002]))[0], np.array([0.0148, 3e-4, 4e-4])
+)
+UNITS_M = 1e-4
+
+
+def _pixel_grid(intr: Intrinsics) -> np.ndarray:
+    u, v = np.meshgrid(np.arange(intr.width, dtype=np.float64), np.arange(intr.height, dtype=np.float64))
+    return np.stack([u, v], axis=-1)
+
+
+def _rays_opencv(intr: Intrinsics) -> np.ndarray:
+    """(H, W, 3) undistorted rays (x, y, 1) of every pixel, by OpenCV (independent of our code)."""
+    pts = _pixel_grid(intr).reshape(-1, 1, 2)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-14)
+    xy = cv2.undistortPointsIter(pts, intr.K, np.array(intr.coeffs), None, None, criteria)
+    xy = xy.reshape(intr.height, intr.width, 2)
+    return np.concatenate([xy, np.ones((*xy.shape[:2], 1))], axis=-1)
+
+
+def _write_bag(path: Path, color: Intrinsics, depth_raw: np.ndarray) -> Path:
+    with RealSenseBagWriter(path, color, DEPTH, DEPTH_TO_COLOR, UNITS_M) as writer:
+        writer.add_depth(0.0, depth_raw)
+        writer.add_color(0.002, np.full((color.height, color.width, 3), 128, dtype=np.uint8))
+    return path
+
+
+def _read_aligned(path: Path) -> np.ndarray:
+    with open_recording(path) as rec:
+        (frame,) = list(rec.iter_frames())
+    assert frame.depth_m is not None
+    return frame.depth_m
+
+
+class TiltedPlane:
+    """The plane n·p = d in the colour frame, 30° off fronto-parallel, through (0.01, -0.02, 1.0) m."""
+
+    def __init__(self) -> None:
+        self.n_c = cv2.Rodrigues(np.deg2rad(30) * np.array([0.6, 0.8, 0.0]))[0] @ [0.0, 0.0, 1.0]
+        self.d_c = float(self.n_c @ [0.01, -0.02, 1.0])
+        # p_c = R p_d + t  ⇒  (Rᵀn)·p_d = d − n·t
+        self.n_d = DEPTH_TO_COLOR.R.T @ self.n_c
+        self.d_d = self.d_c - float(self.n_c @ DEPTH_TO_COLOR.t_m)
+
+    def depth_raw(self, hole: tuple[int, int, int, int]) -> np.ndarray:
+        rays = np.concatenate(
+            [
+                (_pixel_grid(DEPTH) - [DEPTH.cx, DEPTH.cy]) / [DEPTH.fx, DEPTH.fy],
+                np.ones((DEPTH.height, DEPTH.width, 1)),
+            ],
+            axis=-1,
+        )
+        raw = np.round(self.d_d / (rays @ self.n_d) / UNITS_M).astype(np.uint16)
+        r0, r1, c0, c1 = hole
+        raw[r0:r1, c0:c1] = 0
+        return raw
+
+    def color_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """Analytic colour-frame depth of every colour pixel, and where it lands in the depth image."""
+        rays = _rays_opencv(COLOR)
+        z_c = self.d_c / (rays @ self.n_c)
+        p_d = (rays * z_c[..., None] - DEPTH_TO_COLOR.t_m) @ DEPTH_TO_COLOR.R
+        uv_d = p_d[..., :2] / p_d[..., 2:] * [DEPTH.fx, DEPTH.fy] + [DEPTH.cx, DEPTH.cy]
+        return z_c, uv_d
+
+
+HOLE = (100, 140, 150, 200)  # depth rows r0:r1, cols c0:c1 without depth
+
+
+@pytest.fixture(scope="module")
+def plane_scene(tmp_path_factory: pytest.TempPathFactory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    plane = TiltedPlane()
+    path = _write_bag(tmp_path_factory.mktemp("align") / "plane.bag", COLOR, plane.depth_raw(HOLE))
+    z_true, uv_d = plane.color_truth()
+    return _read_aligned(path), z_true, uv_d
+
+
+def test_tilted_plane_sub_millimetre_at_one_metre(
+    plane_scene: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    aligned, z_true, uv_d = plane_scene
+    r0, r1, c0, c1 = HOLE
+    u, v = uv_d[..., 0], uv_d[..., 1]
+    in_depth_image = (u > 2) & (u < DEPTH.width - 3) & (v > 2) & (v < DEPTH.height - 3)
+    near_hole = (v > r0 - 3) & (v < r1 + 2) & (u > c0 - 3) & (u < c1 + 2)
+    interior = in_depth_image & ~near_hole
+    assert aligned.shape == (COLOR.height, COLOR.width) and aligned.dtype == np.float32
+    assert interior.sum() > 200_000
+    assert np.all(aligned[interior] > 0), "every interior colour pixel sees the plane"
+    err_m = np.abs(aligned[interior] - z_true[interior])
+    assert z_true[interior].min() > 0.7 and z_true[interior].max() < 1.7  # about one metre
+    assert err_m.max() < 1e-3
+    assert err_m.mean() < 2e-4
+
+
+def test_holes_stay_holes(plane_scene: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    aligned, _, uv_d = plane_scene
+    r0, r1, c0, c1 = HOLE
+    u, v = uv_d[..., 0], uv_d[..., 1]
+    sees_hole = (v > r0 + 0.5) & (v < r1 - 1.5) & (u > c0 + 0.5) & (u < c1 - 1.5)
+    around_hole = ((v > r0 - 6) & (v < r0 - 2)) | ((v > r1 + 2) & (v < r1 + 6))
+    around_hole &= (u > c0) & (u < c1)
+    assert sees_hole.sum() > 10_000
+    assert np.count_nonzero(aligned[sees_hole]) == 0
+    assert np.all(aligned[around_hole] > 0), "the hole is not eroded into the surrounding surface"
+
+
+def _box_on_wall(z_box_m: float = 0.4, z_wall_m: float = 1.5) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A fronto-parallel box (|x| ≤ 8 cm, |y| ≤ 6 cm at z_box) before a wall, in the depth frame.
+
+    Returns raw depth and, per colour pixel, the analytic colour-frame depth of the box and of
+    the wall along its ray, and which one the colour camera sees (wall points hidden from the
+    depth camera by the box are ``shadow``: no depth can be known there).
+    """
+    half_x, half_y = 0.08, 0.06
+    rays_d = np.concatenate(
+        [
+            (_pixel_grid(DEPTH) - [DEPTH.cx, DEPTH.cy]) / [DEPTH.fx, DEPTH.fy],
+            np.ones((DEPTH.height, DEPTH.width, 1)),
+        ],
+        axis=-1,
+    )
+    on_box = (np.abs(rays_d[..., 0] * z_box_m) <= half_x) & (np.abs(rays_d[..., 1] * z_box_m) <= half_y)
+    raw = np.round(np.where(on_box, z_box_m, z_wall_m) / UNITS_M).astype(np.uint16)
+    rays_c = _rays_opencv(COLOR_PINHOLE)
+    origin_d = -DEPTH_TO_COLOR.R.T @ DEPTH_TO_COLOR.t_m
+    dir_d = rays_c @ DEPTH_TO_COLOR.R  # Rᵀ r_c; the colour-frame depth is the ray parameter
+    s_box = (z_box_m - origin_d[2]) / dir_d[..., 2]
+    s_wall = (z_wall_m - origin_d[2]) / dir_d[..., 2]
+    p_box = origin_d + s_box[..., None] * dir_d
+    p_wall = origin_d + s_wall[..., None] * dir_d
+    sees_box = (np.abs(p_box[..., 0]) <= half_x) & (np.abs(p_box[..., 1]) <= half_y)
+    hidden = p_wall * (
+        z_box_m / p_wall[..., 2:]
+    )  # where the depth camera's ray to the wall point crosses z_box
+    shadow = ~sees_box & (np.abs(hidden[..., 0]) <= half_x) & (np.abs(hidden[..., 1]) <= half_y)
+    return raw, {"box": s_box, "wall": s_wall, "sees_box": sees_box, "shadow": shadow}
+
+
+def test_depth_discontinuity_no_invented_depth(tmp_path: Path) -> None:
+    raw, truth = _box_on_wall()
+    aligned = _read_aligned(_write_bag(tmp_path / "box.bag", COLOR_PINHOLE, raw))
+    label = np.where(truth["sees_box"], 1, np.where(truth["shadow"], 2, 0)).astype(np.uint8)
+    edges = (
+        cv2.dilate((cv2.Laplacian(label, cv2.CV_16S) != 0).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    )
+    box, shadow, wall = (label == 1) & ~edges, (label == 2) & ~edges, (label == 0) & ~edges
+    assert box.sum() > 20_000 and shadow.sum() > 1_000 and wall.sum() > 100_000
+    np.testing.assert_allclose(aligned[box], truth["box"][box], atol=1e-3)
+    np.testing.assert_allclose(aligned[wall], truth["wall"][wall], atol=1e-3)
+    assert np.count_nonzero(aligned[shadow]) == 0, "the colour camera's view behind the box has no depth"
+    # Everywhere, also on the edges: a hole or one of the two real surfaces, nothing in between.
+    on_a_surface = (np.abs(aligned - truth["box"]) < 2e-3) | (np.abs(aligned - truth["wall"]) < 2e-3)
+    assert np.all((aligned == 0) | on_a_surface)
+
+
+@pytest.fixture(scope="module")
+def box_alignment() -> tuple[DepthAligner, np.ndarray, np.ndarray]:
+    raw, _ = _box_on_wall()
+    aligner = DepthAligner(DEPTH, COLOR, DEPTH_TO_COLOR, UNITS_M)
+    return aligner, raw, aligner.align(raw)
+
+
+@pytest.mark.parametrize(
+    "roi",
+    [(250, 180, 370, 300), (0, 0, 120, 120), (560, 400, 700, 520), (-50, 230, 80, 350), (300, 10, 301, 11)],
+)
+def test_roi_alignment_equals_full_frame(
+    box_alignment: tuple[DepthAligner, np.ndarray, np.ndarray], roi: tuple[int, int, int, int]
+) -> None:
+    aligner, raw, full = box_alignment
+    part = aligner.align(raw, roi)
+    u0, v0 = max(roi[0], 0), max(roi[1], 0)
+    u1, v1 = min(roi[2], COLOR.width), min(roi[3], COLOR.height)
+    inside = np.zeros(full.shape, dtype=bool)
+    inside[v0:v1, u0:u1] = True
+    np.testing.assert_array_equal(part[inside], full[inside])
+    assert np.count_nonzero(part[~inside]) == 0
+    assert np.count_nonzero(part[inside]) > 0
+
+
+def test_align_rejects_a_depth_image_of_the_wrong_shape_or_type() -> None:
+    aligner = DepthAligner(DEPTH, COLOR_PINHOLE, DEPTH_TO_COLOR, UNITS_M)
+    with pytest.raises(ValueError, match=r"\(240, 424\) uint16"):
+        aligner.align(np.zeros((480, 640), dtype=np.uint16))
+    with pytest.raises(ValueError, match="uint16"):
+        aligner.align(np.zeros((240, 424), dtype=np.float32))
+    with pytest.raises(ValueError, match="distortion model 'ftheta'"):
+        DepthAligner(
+            DEPTH, Intrinsics(640, 480, 600, 600, 320, 240, "ftheta", (0.9, 0, 0, 0, 0)), DEPTH_TO_COLOR, 1e-3
+        )
+
+
+def test_brown_conrady_projection_matches_opencv() -> None:
+    rng = np.random.default_rng(0)
+    p_m = np.column_stack(
+        [rng.uniform(-0.4, 0.4, 200), rng.uniform(-0.3, 0.3, 200), rng.uniform(0.5, 2.0, 200)]
+    )
+    ours = project_points(COLOR, p_m)
+    theirs, _ = cv2.projectPoints(p_m, np.zeros(3), np.zeros(3), COLOR.K, np.array(COLOR.coeffs))
+    np.testing.assert_allclose(ours, theirs.reshape(-1, 2), atol=1e-6)
+    rays = pixel_rays(COLOR, ours)
+    np.testing.assert_allclose(rays[:, :2], p_m[:, :2] / p_m[:, 2:], atol=1e-9)
+
+
+def test_kannala_brandt_projection_matches_opencv_fisheye() -> None:
+    coeffs = (0.05, -0.01, 0.003, -0.0005, 0.0)
+    intr = Intrinsics(848, 800, 286.0, 286.2, 421.0, 399.5, "kannala_brandt4", coeffs)
+    rng = np.random.default_rng(1)
+    p_m = np.column_stack([rng.uniform(-1, 1, 100), rng.uniform(-1, 1, 100), rng.uniform(0.6, 2.0, 100)])
+    theirs, _ = cv2.fisheye.projectPoints(
+        p_m.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), intr.K, np.array(coeffs[:4])
+    )
+    np.testing.assert_allclose(project_points(intr, p_m), theirs.reshape(-1, 2), atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "model", ["brown_conrady", "inverse_brown_conrady", "modified_brown_conrady", "kannala_brandt4"]
+)
+def test_undistort_inverts_distort(model: str) -> None:
+    intr = Intrinsics(640, 480, 600.0, 600.0, 320.0, 240.0, model, (-0.06, 0.08, 7e-4, -4e-4, -0.03))
+    x, y = np.meshgrid(np.linspace(-0.5, 0.5, 21), np.linspace(-0.4, 0.4, 17))
+    xd, yd = distort_normalized(intr, x, y)
+    assert np.abs(xd - x).max() > 1e-3, "the model distorts"
+    xu, yu = undistort_normalized(intr, xd, yd)
+    np.testing.assert_allclose(np.stack([xu, yu]), np.stack([x, y]), atol=1e-9)
