@@ -72,6 +72,7 @@ class SimScene:
                 f"'{TOOL_FRAME}' (expected joints {list(MOTORS)})"
             )
         self._motor_index = [joint_index[name] for name in MOTORS]
+        self._chain_links = [infos[joint_index[name]][12].decode() for name in ARM_JOINTS] + [TOOL_FRAME]
         self.lower_rad = np.array([infos[i][8] for i in self._motor_index])
         """(6,) joint lower limits of the loaded URDF, arm then gripper (rad)."""
         self.upper_rad = np.array([infos[i][9] for i in self._motor_index])
@@ -149,6 +150,10 @@ class SimScene:
         T[:3, :3] = np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         T[:3, 3] = state[4]
         return T
+
+    def chain_points_m(self) -> np.ndarray:
+        """(7, 3) base origin, the 5 arm joints' child-link origins and the tool frame (base frame, m)."""
+        return np.vstack([np.zeros(3), *(self.link_pose(link)[:3, 3] for link in self._chain_links)])
 
     def tool_pose(self) -> np.ndarray:
         """(4, 4) pose of the fixed tool frame ``gripper_frame_link`` in the base frame (m)."""
