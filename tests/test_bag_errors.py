@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from bag_helpers import BASELINE, SMALL_COLOR, SMALL_DEPTH, copy_bag, write_recording
@@ -43,10 +44,10 @@ def test_missing_file(tmp_path: Path) -> None:
     _raises(tmp_path / "nope.bag", "no such file")
 
 
-def test_not_a_bag(tmp_path: Path, hand_video: Path) -> None:
-    path = tmp_path / "video.bag"
-    path.write_bytes(hand_video.read_bytes()[:4096])
-    _raises(path, "not a ROS1 bag")
+def test_not_a_bag(tmp_path: Path) -> None:
+    path = tmp_path / "image.bag"
+    path.write_bytes(cv2.imencode(".png", np.zeros((8, 8, 3), np.uint8))[1].tobytes())
+    _raises(path, "not a ROS1 bag", "PNG")
 
 
 def test_empty_file(tmp_path: Path) -> None:

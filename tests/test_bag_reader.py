@@ -22,6 +22,7 @@ from bag_helpers import (
 from rosbags.rosbag1 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from lerobot_handshadow.convert.align import DepthAligner
 from lerobot_handshadow.convert.bag_reader import open_recording
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.types import Intrinsics, RigidTransform
@@ -77,8 +78,6 @@ def _edge_agreement(rgb: np.ndarray, depth_m: np.ndarray) -> float:
 
 def test_real_bag_extrinsics_direction_puts_depth_edges_on_colour_edges(sdk_bag: Path) -> None:
     """The tf topics map depth → colour: inverting them (or ignoring them) misaligns the edges."""
-    from lerobot_handshadow.convert.align import DepthAligner
-
     with open_recording(sdk_bag) as rec:
         (frame,) = list(rec.iter_frames(align=False))
         assert frame.depth_m is None and frame.depth_raw is not None
@@ -161,6 +160,7 @@ def test_round_trip_of_streams_intrinsics_extrinsics_and_units(encoding: str, tm
         assert (rec.color_fps, rec.depth_fps, rec.color_encoding) == (15.0, 30.0, encoding)
         (frame,) = list(rec.iter_frames(align=False))
     np.testing.assert_array_equal(frame.depth_raw, raw)
+    assert frame.color_rgb.flags.writeable and frame.depth_raw.flags.writeable
     if encoding == "yuyv":  # 4:2:2 chroma subsampling and 8-bit Y'CbCr are lossy
         assert np.abs(frame.color_rgb.astype(int) - rgb).mean() < 2.0
         assert np.abs(frame.color_rgb.astype(int) - rgb).max() <= 6

@@ -18,14 +18,11 @@ Lens distortion follows librealsense's ``rsutil.h``: ``distort_normalized`` is t
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 
 import numpy as np
 
 from lerobot_handshadow.types import Intrinsics, RigidTransform
-
-logger = logging.getLogger(__name__)
 
 BROWN_CONRADY_MODELS = ("brown_conrady", "plumb_bob")
 """OpenCV's radial-tangential model (tangential terms on the undistorted coordinates)."""
@@ -38,8 +35,6 @@ SUPPORTED_DISTORTION_MODELS = (
     "kannala_brandt4",
 )
 
-_KEY_DEPTH_SCALE = 1e5
-"""z-buffer key resolution: 1e-5 m per step (depths up to 21 km fit in the 31 key bits)."""
 _NO_SURFACE = np.iinfo(np.int64).max
 
 
@@ -69,7 +64,7 @@ class AlignConfig:
 def _check_model(intr: Intrinsics, role: str) -> None:
     if intr.has_distortion and intr.model not in SUPPORTED_DISTORTION_MODELS:
         raise ValueError(
-            f"{role} stream: distortion model {intr.model!r} with coefficients {intr.coeffs} is not "
+            f"distortion model {intr.model!r} of the {role} stream (coefficients {intr.coeffs}) is not "
             f"supported; expected one of {SUPPORTED_DISTORTION_MODELS}"
         )
 
@@ -78,7 +73,7 @@ def distort_normalized(intr: Intrinsics, x: np.ndarray, y: np.ndarray) -> tuple[
     """Apply the stream's projection distortion to normalised image coordinates ``(X/Z, Y/Z)``."""
     if not intr.has_distortion:
         return x, y
-    _check_model(intr, "this")
+    _check_model(intr, f"{intr.width}x{intr.height}")
     coeffs = (*(float(c) for c in intr.coeffs), 0.0, 0.0, 0.0, 0.0, 0.0)
     if intr.model == "kannala_brandt4":
         k1, k2, k3, k4 = coeffs[:4]
@@ -270,12 +265,11 @@ class DepthAligner:
         targets, keys = [base], [key]  # every footprint covers at least its first pixel
         rows = np.arange(sel.size)
         for dy in range(int(ny.max())):
-            if dy > 0:
-                rows = rows[ny[rows] > dy]
+            rows = rows[ny[rows] > dy] if dy else rows  # footprints at least dy + 1 pixels tall
             cols = rows
             for dx in range(int(nx[rows].max())):
-                if dx > 0 or dy > 0:
-                    cols = cols[nx[cols] > dx] if dx > 0 else cols
+                cols = cols[nx[cols] > dx] if dx else cols  # … and dx + 1 pixels wide
+                if dx or dy:
                     targets.append(base[cols] + (dy * roi_w + dx))
                     keys.append(key[cols])
         zbuf = np.full((v1 - v0) * roi_w, _NO_SURFACE, dtype=np.int64)

@@ -441,7 +441,8 @@ class RealSenseRecording:
         if encoding in ("rgb8", "bgr8", "rgba8", "bgra8"):
             channels = 4 if encoding.endswith("a8") else 3
             pixels = rows[:, : w * channels].reshape(h, w, channels)
-            return np.ascontiguousarray(pixels[..., 2::-1] if encoding.startswith("bgr") else pixels[..., :3])
+            # A writable copy: the message bytes are read-only.
+            return (pixels[..., 2::-1] if encoding.startswith("bgr") else pixels[..., :3]).copy()
         if encoding in ("yuyv", "uyvy"):
             code = cv2.COLOR_YUV2RGB_YUYV if encoding == "yuyv" else cv2.COLOR_YUV2RGB_UYVY
             return cv2.cvtColor(np.ascontiguousarray(rows[:, : 2 * w].reshape(h, w, 2)), code)
@@ -456,7 +457,7 @@ class RealSenseRecording:
                 f"{self._depth.prefix}: depth frame encoding {msg.encoding!r} is not z16/mono16"
             )
         dtype = ">u2" if msg.is_bigendian else "<u2"
-        return rows[:, : 2 * intr.width].copy().view(dtype).astype(np.uint16)
+        return rows[:, : 2 * intr.width].copy().view(dtype).astype(np.uint16, copy=False)
 
     @cached_property
     def aligner(self) -> DepthAligner:
