@@ -53,20 +53,27 @@ def _origin_matrix(joint: ET.Element, source: Path) -> np.ndarray:
     return T
 
 
+def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
+    """A rotation whose z column is the unit vector ``axis``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, axis)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(axis, x), axis], axis=1)
+
+
 @dataclass(frozen=True)
 class SerialChain:
     """A chain of revolute joints from ``base_link`` to a tool frame.
 
-    Joint ``i`` turns about ``axes[i]`` (unit, in its own joint frame) located at ``origins[i]``
-    (parent joint frame → joint frame at zero angle, fixed joints folded in). ``T_last_tool``
-    maps the last joint's frame to the tool frame.
+    Joint ``i`` turns about the z axis of its joint frame, which sits at ``origins[i]`` in the
+    previous joint frame at zero angle (fixed joints folded in; URDF axes were rotated onto z by
+    ``load_chain``, which leaves the angles and all poses unchanged). ``T_last_tool`` maps the last
+    joint frame to the tool frame.
     """
 
     joint_names: tuple[str, ...]
     origins: np.ndarray
-    """(n, 4, 4) joint origins."""
-    axes: np.ndarray
-    """(n, 3) unit joint axes in the joint frames."""
+    """(n, 4, 4) joint frames at zero angle, each in the previous joint frame (the first in base)."""
     T_last_tool: np.ndarray
     """(4, 4) last joint frame → tool frame."""
     lower_rad: np.ndarray
@@ -77,16 +84,12 @@ class SerialChain:
     tool_link: str = TOOL_FRAME
 
     def __post_init__(self) -> None:
-        # Rodrigues terms per joint: R(q) = I + sin q · K + (1 − cos q) · K², K = skew(axis).
-        a = self.axes
-        zero = np.zeros(len(a))
-        K = np.stack([
-            np.stack([zero, -a[:, 2], a[:, 1]], -1),
-            np.stack([a[:, 2], zero, -a[:, 0]], -1),
-            np.stack([-a[:, 1], a[:, 0], zero], -1),
-        ], 1)
-        object.__setattr__(self, "_K", K)
-        object.__setattr__(self, "_K2", K @ K)
+        # local(q) = origin @ [Rz(q) 0; 0 1] = origin + sin q · A1 + (1 − cos q) · A2, with
+        # Rz(q) = I + sin q · K + (1 − cos q) · K², K = skew(z).
+        K = np.zeros((4, 4))
+        K[0, 1], K[1, 0] = -1.0, 1.0
+        object.__setattr__(self, "_A1", self.origins @ K)
+        object.__setattr__(self, "_A2", self.origins @ (K @ K))
 
     @property
     def n_joints(self) -> int:
@@ -102,20 +105,12 @@ class SerialChain:
 
     def frames(self, q_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched pass for ``q_rad`` (N, n): tool poses (N, 4, 4), joint positions (N, n, 3) and
-        joint axes (N, n, 3), all in the base frame (metres, unit vectors)."""
-        s, c = np.sin(q_rad), np.cos(q_rad)
-        local = np.zeros((*q_rad.shape, 4, 4))
-        local[..., :3, :3] = np.eye(3) + s[..., None, None] * self._K + (1.0 - c)[..., None, None] * self._K2
-        local[..., 3, 3] = 1.0
-        local = self.origins @ local
-        T = local[:, 0]
-        joint_T = [T]
+        joint axes (N, n, 3, unit), all in the base frame (m)."""
+        joints = self.origins + np.sin(q_rad)[..., None, None] * self._A1
+        joints += (1.0 - np.cos(q_rad))[..., None, None] * self._A2
         for i in range(1, self.n_joints):
-            T = T @ local[:, i]
-            joint_T.append(T)
-        stacked = np.stack(joint_T, 1)
-        axes_base = np.einsum("nkij,kj->nki", stacked[..., :3, :3], self.axes)
-        return T @ self.T_last_tool, stacked[..., :3, 3], axes_base
+            np.matmul(joints[:, i - 1], joints[:, i], out=joints[:, i])
+        return joints[:, -1] @ self.T_last_tool, joints[:, :, :3, 3], joints[:, :, :3, 2]
 
     def fk(self, q_rad: np.ndarray) -> np.ndarray:
         """Tool pose in the base frame: ``q_rad`` (n,) → (4, 4), or (N, n) → (N, 4, 4)."""
@@ -167,7 +162,6 @@ def load_chain(
 
     names: list[str] = []
     origins: list[np.ndarray] = []
-    axes: list[np.ndarray] = []
     lower: list[float] = []
     upper: list[float] = []
     pending = np.eye(4)
@@ -196,16 +190,18 @@ def load_chain(
             lo, hi = float(limit.get("lower")), float(limit.get("upper"))
         else:
             lo, hi = -np.inf, np.inf
+        # Turn the joint frame so that its z axis is the joint axis; undo it in what follows.
+        C = np.eye(4)
+        C[:3, :3] = _rotation_z_to(axis / norm)
         names.append(joint.get("name", f"joint{len(names)}"))
-        origins.append(T_origin)
-        axes.append(axis / norm)
+        origins.append(T_origin @ C)
         lower.append(lo)
         upper.append(hi)
-        pending = np.eye(4)
+        pending = C.T
     if not names:
         raise ValueError(f"{path}: the path {base_link!r} → {tool_link!r} has no movable joint")
     chain = SerialChain(
-        joint_names=tuple(names), origins=np.stack(origins), axes=np.stack(axes), T_last_tool=pending,
+        joint_names=tuple(names), origins=np.stack(origins), T_last_tool=pending,
         lower_rad=np.array(lower), upper_rad=np.array(upper), base_link=base_link, tool_link=tool_link,
     )
     logger.debug("loaded %d-joint chain %s → %s from %s", chain.n_joints, base_link, tool_link, path)

@@ -1,0 +1,213 @@
+"""Prioritised IK: limits, exactness, unreachable/floor flags, singularities, orientation priority."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lerobot_handshadow.robot.ik import IKConfig, solve_ik, solve_ik_batch, solve_ik_trajectory
+from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
+from lerobot_handshadow.robot.so101 import BUILTIN_URDF
+
+CHAIN = load_chain()
+
+
+def _random_rotations(rng: np.random.Generator, n: int) -> np.ndarray:
+    Q, R = np.linalg.qr(rng.normal(size=(n, 3, 3)))
+    Q = Q * np.sign(np.diagonal(R, axis1=1, axis2=2))[:, None, :]
+    Q[np.linalg.det(Q) < 0, :, 0] *= -1.0
+    return Q
+
+
+def _poses(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.tile(np.eye(4), (len(p), 1, 1))
+    T[:, :3, :3], T[:, :3, 3] = R, p
+    return T
+
+
+def test_limits_never_exceeded_over_10000_random_targets() -> None:
+    rng = np.random.default_rng(0)
+    n = 10_000
+    reachable_q = rng.uniform(CHAIN.lower_rad, CHAIN.upper_rad, size=(n // 2, 5))
+    T_reach = CHAIN.fk(reachable_q)
+    # Arbitrary points (most unreachable: too far, inside the base, below the table, behind the robot)
+    # with arbitrary orientations.
+    p_any = rng.uniform([-0.8, -0.8, -0.4], [0.8, 0.8, 0.9], size=(n // 2, 3))
+    T_any = _poses(_random_rotations(rng, n // 2), p_any)
+    T = np.concatenate([T_reach, T_any])
+    seeds = rng.uniform(CHAIN.lower_rad, CHAIN.upper_rad, size=(n, 5))
+    r = solve_ik_batch(CHAIN, T, seeds)
+    assert np.isfinite(r.q_rad).all()
+    assert (r.q_rad >= CHAIN.lower_rad).all() and (r.q_rad <= CHAIN.upper_rad).all()
+    np.testing.assert_array_equal(r.reachable, r.position_error_m <= IKConfig().reach_tol_m)
+    np.testing.assert_array_equal(r.clamped_to_floor, T[:, 2, 3] < 0.05)
+    far = np.linalg.norm(T[:, :3, 3], axis=1) > 0.6  # beyond the arm's reach (~0.5 m) in any direction
+    assert far.sum() > 1000 and not r.reachable[far].any()
+    # The achieved tool points agree with the reported errors (raised targets for floor-clamped ones).
+    achieved = CHAIN.fk(r.q_rad)[:, :3, 3]
+    target = T[:, :3, 3].copy()
+    target[:, 2] = np.maximum(target[:, 2], 0.05)
+    np.testing.assert_allclose(np.linalg.norm(achieved - target, axis=1), r.position_error_m, atol=1e-12)
+
+
+def test_reachable_targets_are_met_exactly_from_a_warm_start() -> None:
+    rng = np.random.default_rng(1)
+    q_true = rng.uniform(CHAIN.lower_rad * 0.95, CHAIN.upper_rad * 0.95, size=(2000, 5))
+    seeds = q_true + rng.normal(0.0, 0.05, size=q_true.shape)
+    r = solve_ik_batch(CHAIN, CHAIN.fk(q_true), seeds, IKConfig(z_min_m=None))
+    assert r.reachable.all()
+    assert r.position_error_m.max() <= IKConfig().tol_m
+    assert np.degrees(np.median(r.orientation_error_rad)) < 0.05
+    assert np.degrees(np.percentile(r.orientation_error_rad, 99)) < 1.0
+    assert np.percentile(r.iterations, 90) <= 4
+
+
+def test_single_solve_matches_batch_and_reports_consistent_errors() -> None:
+    q_true = np.array([0.3, -0.4, 0.6, 0.9, -0.7])
+    T = CHAIN.fk(q_true)
+    single = solve_ik(CHAIN, T, q_true + 0.05)
+    batch = solve_ik_batch(CHAIN, T[None], q_true + 0.05)
+    np.testing.assert_allclose(single.q_rad, batch.q_rad[0])
+    achieved = CHAIN.fk(single.q_rad)
+    assert single.position_error_m == pytest.approx(np.linalg.norm(achieved[:3, 3] - T[:3, 3]), abs=1e-12)
+    angle = np.arccos(np.clip((np.trace(achieved[:3, :3].T @ T[:3, :3]) - 1) / 2, -1, 1))
+    assert single.orientation_error_rad == pytest.approx(angle, abs=1e-7)
+    assert single.reachable and not single.clamped_to_floor and single.iterations >= 1
+
+
+def test_unreachable_target_goes_to_nearest_reachable_point_and_is_flagged() -> None:
+    q0 = np.array([0.0, -0.5, 0.5, 0.5, 0.0])
+    for direction in ([1.0, 0.0, 0.3], [0.6, 0.6, 0.5], [0.7, -0.5, 0.1]):
+        u = np.array(direction) / np.linalg.norm(direction)
+        T = np.eye(4)
+        T[:3, 3] = np.array([0.0, 0.0, 0.1]) + 2.0 * u  # 2 m away: far out of reach
+        r = solve_ik(CHAIN, T, q0, IKConfig(orientation_weight=0.0))
+        assert not r.reachable and r.position_error_m > 1.4
+        # The nearest point of a reach-limited arm lies on the line to the target: the arm stretches
+        # towards it (checked against many random configurations: none gets closer).
+        achieved = CHAIN.fk(r.q_rad)[:3, 3]
+        q_rand = np.random.default_rng(2).uniform(CHAIN.lower_rad, CHAIN.upper_rad, size=(20000, 5))
+        closest = np.linalg.norm(CHAIN.fk(q_rand)[:, :3, 3] - T[:3, 3], axis=1).min()
+        assert np.linalg.norm(achieved - T[:3, 3]) <= closest + 1e-3
+
+
+def test_floor_rule_is_configurable() -> None:
+    q = np.array([0.2, 0.0, 0.3, 1.2, 0.0])  # gripper 35 mm above the table, 23 cm in front
+    T = CHAIN.fk(q)
+    T[2, 3] = 0.03
+    clamped = solve_ik(CHAIN, T, q)
+    assert clamped.clamped_to_floor and clamped.reachable
+    assert CHAIN.fk(clamped.q_rad)[2, 3] == pytest.approx(0.05, abs=2e-4)
+    free = solve_ik(CHAIN, T, q, IKConfig(z_min_m=None))
+    assert not free.clamped_to_floor and free.reachable
+    assert CHAIN.fk(free.q_rad)[2, 3] == pytest.approx(0.03, abs=2e-4)
+    higher = solve_ik(CHAIN, T, q, IKConfig(z_min_m=0.08))
+    assert higher.clamped_to_floor and CHAIN.fk(higher.q_rad)[2, 3] == pytest.approx(0.08, abs=1e-3)
+
+
+def test_singular_configurations_stay_finite() -> None:
+    straight = np.array([0.0, 0.0, 0.0, 0.0, 0.0])  # forearm and wrist in line
+    rng = np.random.default_rng(3)
+    targets = [
+        CHAIN.fk(straight),
+        _poses(np.eye(3)[None], np.array([[0.0, 0.0, 0.45]]))[0],  # straight above the pan axis
+        _poses(np.eye(3)[None], np.array([[0.04, 0.0, 0.12]]))[0],  # inside the base / shoulder
+    ]
+    for T in targets:
+        for seed in [straight, *rng.uniform(CHAIN.lower_rad, CHAIN.upper_rad, size=(5, 5))]:
+            r = solve_ik(CHAIN, T, seed)
+            assert np.isfinite(r.q_rad).all() and np.isfinite(r.position_error_m)
+            assert (r.q_rad >= CHAIN.lower_rad).all() and (r.q_rad <= CHAIN.upper_rad).all()
+    exact = solve_ik(CHAIN, targets[0], straight + 0.02)
+    assert exact.reachable and exact.position_error_m < 1e-4
+
+
+def _position_preserving_neighbours(q: np.ndarray, T: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Configurations near ``q`` that keep the tool point (small null-space moves, re-projected)."""
+    out = []
+    for _ in range(40):
+        J = CHAIN.jacobian(q)[:3]
+        null = np.linalg.svd(J)[2][3:]  # (2, 5) basis of the position null space
+        q_new = np.clip(q + rng.normal(0, 0.05, 2) @ null, CHAIN.lower_rad, CHAIN.upper_rad)
+        r = solve_ik(CHAIN, T, q_new, IKConfig(orientation_weight=0.0, tol_m=1e-7, z_min_m=None))
+        if r.position_error_m < 1e-6:
+            out.append(r.q_rad)
+    return np.array(out)
+
+
+def test_orientation_is_as_close_as_the_arm_allows() -> None:
+    """Position exact; the approach is locally optimal over every configuration with the same tool
+    point, and the roll then too (a 5-joint arm cannot meet an arbitrary 6-D pose)."""
+    rng = np.random.default_rng(4)
+    q_ref = np.array([0.4, -0.3, 0.5, 0.7, 0.2])
+    T_ref = CHAIN.fk(q_ref)
+    for _ in range(4):
+        tilt = rng.normal(0, 0.2, 3)  # rotate the requested orientation: some of it is unreachable
+        angle = np.linalg.norm(tilt)
+        K = np.array([[0, -tilt[2], tilt[1]], [tilt[2], 0, -tilt[0]], [-tilt[1], tilt[0], 0]]) / angle
+        T = T_ref.copy()
+        T[:3, :3] = (np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K) @ T_ref[:3, :3]
+        r = solve_ik(CHAIN, T, q_ref, IKConfig(z_min_m=None))
+        assert r.reachable and r.position_error_m <= 1e-4
+        neighbours = _position_preserving_neighbours(r.q_rad, T, rng)
+        assert len(neighbours) > 10
+        approach = CHAIN.fk(neighbours)[:, :3, 2] @ T[:3, 2]
+        best_neighbour = np.arccos(np.clip(approach, -1, 1)).min()
+        assert r.approach_error_rad <= best_neighbour + np.radians(0.2)
+        # Roll: turning the roll joint either way only makes the full orientation error worse.
+        for delta in (-0.05, 0.05):
+            q_roll = r.q_rad.copy()
+            q_roll[4] = np.clip(q_roll[4] + delta, CHAIN.lower_rad[4], CHAIN.upper_rad[4])
+            R = CHAIN.fk(q_roll)[:3, :3]
+            worse = np.arccos(np.clip((np.trace(R.T @ T[:3, :3]) - 1) / 2, -1, 1))
+            assert worse >= r.orientation_error_rad - 1e-3
+
+
+def test_trajectory_warm_start_keeps_the_branch_and_skips_missing_frames() -> None:
+    t = np.linspace(0.0, 1.0, 90)
+    q = np.stack([
+        0.6 * np.sin(2 * np.pi * t), -0.9 + 0.5 * t, 0.9 - 0.4 * t, 0.3 + 0.3 * np.sin(np.pi * t),
+        1.2 * np.cos(2 * np.pi * t),
+    ], axis=1)
+    assert CHAIN.fk(q)[:, 2, 3].min() > 0.1  # above the floor rule
+    valid = np.ones(len(t), dtype=bool)
+    valid[30:40] = False
+    r = solve_ik_trajectory(CHAIN, CHAIN.fk(q), valid, q[0])
+    assert np.isnan(r.q_rad[~valid]).all() and not r.reachable[~valid].any()
+    np.testing.assert_array_equal(r.solved, valid)
+    assert r.reachable[valid].all()
+    assert np.degrees(np.abs(r.q_rad[valid] - q[valid]).max()) < 0.1
+    assert np.median(r.iterations[valid]) <= 3
+
+
+def test_any_user_urdf_is_solved(tmp_path: Path) -> None:
+    """A user's own calibrated SO-101 (joint origins moved by a few mm / degrees) is solved as well."""
+    text = BUILTIN_URDF.read_text()
+    rng = np.random.default_rng(5)
+
+    def perturb(match: re.Match[str]) -> str:
+        xyz = np.array(match.group(1).split(), dtype=float) + rng.normal(0, 0.003, 3)
+        rpy = np.array(match.group(2).split(), dtype=float) + rng.normal(0, 0.02, 3)
+        return f'<origin xyz="{" ".join(map(str, xyz))}" rpy="{" ".join(map(str, rpy))}"/><parent'
+
+    urdf = tmp_path / "my_so101.urdf"
+    urdf.write_text(re.sub(r'<origin xyz="([^"]+)" rpy="([^"]+)"/><parent', perturb, text))
+    chain: SerialChain = load_chain(urdf)
+    assert not np.allclose(chain.origins, CHAIN.origins)
+    q_true = rng.uniform(chain.lower_rad * 0.9, chain.upper_rad * 0.9, size=(300, 5))
+    r = solve_ik_batch(chain, chain.fk(q_true), q_true + 0.03, IKConfig(z_min_m=None))
+    assert r.reachable.all() and r.position_error_m.max() <= 1e-4
+
+
+def test_bad_inputs_are_reported() -> None:
+    with pytest.raises(ValueError, match="NaN"):
+        solve_ik_batch(CHAIN, np.full((1, 4, 4), np.nan), np.zeros(5))
+    with pytest.raises(ValueError, match="4×4"):
+        solve_ik(CHAIN, np.eye(3), np.zeros(5))
+    with pytest.raises(ValueError, match="q_seed_rad"):
+        solve_ik(CHAIN, np.eye(4), np.zeros(4))
+    with pytest.raises(ValueError, match="orientation_weight"):
+        IKConfig(orientation_weight=2.0)
