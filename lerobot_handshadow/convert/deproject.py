@@ -1,0 +1,181 @@
+"""Pixel landmarks + aligned depth → 3-D points in the colour camera's optical frame.
+
+Per landmark (vectorised over all 21): the depth is the median of the valid pixels (0.1–5 m by
+default) in a ``window_px``-wide square around the landmark's pixel, not a single pixel; if exactly
+one of thumb MCP (2) / index MCP (5) has no valid depth it takes the other's (the paper's rule);
+a hand with fewer than ``min_valid_fraction`` valid landmarks is rejected. The pixel is undistorted
+before back-projection when the stream declares a distortion model (RealSense / ROS conventions:
+``brown_conrady`` / ``plumb_bob`` are OpenCV's forward model; ``inverse_brown_conrady`` and
+``modified_brown_conrady`` librealsense's variant with tangential terms on the radially distorted
+point; ``kannala_brandt4`` fisheye). ``p_cam_m = depth · (x, y, 1)`` with ``(x, y)`` the undistorted
+normalised image coordinates; ``uv_px`` has its origin at the centre of the top-left pixel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from lerobot_handshadow.types import NUM_LANDMARKS, Intrinsics
+
+THUMB_MCP, INDEX_MCP = 2, 5
+_BROWN = ("brown_conrady", "plumb_bob")
+_MODIFIED = ("inverse_brown_conrady", "modified_brown_conrady")
+_FISHEYE = ("kannala_brandt4",)
+_MODELS = ("none", *_BROWN, *_MODIFIED, *_FISHEYE)
+
+
+@dataclass(frozen=True)
+class DeprojectConfig:
+    """Depth sampling and validity rules."""
+
+    window_px: int = 5
+    """Side of the square pixel window whose valid depths are medianed (odd; 1 = single pixel)."""
+    min_depth_m: float = 0.1
+    max_depth_m: float = 5.0
+    """Depths outside [min_depth_m, max_depth_m] (and 0 = no measurement) are invalid."""
+    min_valid_fraction: float = 0.5
+    """A hand is rejected when fewer than this fraction of its 21 landmarks have valid depth."""
+    mcp_fallback: bool = True
+    """If exactly one of thumb MCP / index MCP lacks depth it takes the other's."""
+    undistort_iterations: int = 20
+    """Fixed-point iterations inverting the lens model (converges to < 1e-9 px for RealSense lenses)."""
+
+    def __post_init__(self) -> None:
+        if self.window_px < 1 or self.window_px % 2 == 0:
+            raise ValueError(f"DeprojectConfig.window_px must be positive and odd, got {self.window_px}")
+        if not 0.0 < self.min_depth_m < self.max_depth_m:
+            raise ValueError(
+                f"DeprojectConfig needs 0 < min_depth_m < max_depth_m, got {self.min_depth_m} and "
+                f"{self.max_depth_m}"
+            )
+
+
+class DeprojectedHand(NamedTuple):
+    p_cam_m: np.ndarray
+    """(21, 3) points in the camera optical frame (m), NaN where ``valid`` is False."""
+    valid: np.ndarray
+    """(21,) landmark has a depth (after the MCP fallback)."""
+    accepted: bool
+    """The hand passes the valid-fraction rule."""
+
+
+def _check_model(intr: Intrinsics) -> None:
+    if intr.model not in _MODELS:
+        raise ValueError(f"unsupported distortion model {intr.model!r}; supported: {', '.join(_MODELS)}")
+
+
+def _distort(x: np.ndarray, y: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Forward lens model on normalised coordinates (as librealsense ``rs2_project_point_to_pixel``)."""
+    if intr.model in _FISHEYE:
+        k1, k2, k3, k4 = intr.coeffs[:4]
+        r = np.maximum(np.hypot(x, y), 1e-12)
+        theta = np.arctan(r)
+        t2 = theta * theta
+        scale = theta * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) / r
+        return x * scale, y * scale
+    k1, k2, p1, p2, k3 = intr.coeffs[:5]
+    r2 = x * x + y * y
+    f = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    if intr.model in _MODIFIED:  # tangential terms on the radially distorted point
+        x, y = x * f, y * f
+        f = 1.0
+    return x * f + 2 * p1 * x * y + p2 * (r2 + 2 * x * x), y * f + 2 * p2 * x * y + p1 * (r2 + 2 * y * y)
+
+
+def undistort_normalised(
+    xd: np.ndarray, yd: np.ndarray, intr: Intrinsics, iterations: int = 20
+) -> tuple[np.ndarray, np.ndarray]:
+    """Invert the lens model: distorted normalised coordinates → undistorted (vectorised)."""
+    _check_model(intr)
+    if not intr.has_distortion:
+        return xd, yd
+    if intr.model in _FISHEYE:
+        k1, k2, k3, k4 = intr.coeffs[:4]
+        rd = np.maximum(np.hypot(xd, yd), 1e-12)
+        theta = rd.copy()
+        for _ in range(iterations):  # Newton on θ(1 + k1θ² + …) = rd
+            t2 = theta * theta
+            f = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) - rd
+            df = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + 9 * t2 * k4)))
+            theta = theta - f / df
+        scale = np.tan(theta) / rd
+        return xd * scale, yd * scale
+    x, y = xd.copy(), yd.copy()
+    for _ in range(iterations):  # fixed point x ← x + (x_d − distort(x))
+        xe, ye = _distort(x, y, intr)
+        x, y = x + (xd - xe), y + (yd - ye)
+    return x, y
+
+
+def pixels_to_normalised(uv_px: np.ndarray, intr: Intrinsics, iterations: int = 20) -> np.ndarray:
+    """(N, 2) pixels → (N, 2) undistorted normalised image coordinates ``(X/Z, Y/Z)``."""
+    xd = (uv_px[:, 0] - intr.cx) / intr.fx
+    yd = (uv_px[:, 1] - intr.cy) / intr.fy
+    x, y = undistort_normalised(xd, yd, intr, iterations)
+    return np.stack([x, y], axis=1)
+
+
+def project_points(p_cam_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """(N, 3) camera-frame points (m, z > 0) → (N, 2) pixels, lens distortion applied."""
+    _check_model(intr)
+    p = np.asarray(p_cam_m, dtype=np.float64)
+    x, y = p[:, 0] / p[:, 2], p[:, 1] / p[:, 2]
+    if intr.has_distortion:
+        x, y = _distort(x, y, intr)
+    return np.stack([intr.fx * x + intr.cx, intr.fy * y + intr.cy], axis=1)
+
+
+def _window_offsets(window_px: int) -> tuple[np.ndarray, np.ndarray]:
+    half = window_px // 2
+    dv, du = np.mgrid[-half : half + 1, -half : half + 1]
+    return du.ravel(), dv.ravel()
+
+
+def sample_depth(
+    uv_px: np.ndarray, depth_m: np.ndarray, config: DeprojectConfig = DeprojectConfig()
+) -> np.ndarray:
+    """(N,) robust depth (m) at pixels ``uv_px`` (N, 2): median of the valid pixels in the window,
+    NaN where the window holds none (or the pixel is NaN / outside the image)."""
+    H, W = depth_m.shape
+    finite = np.isfinite(uv_px).all(axis=1)
+    center = np.rint(np.where(finite[:, None], uv_px, -1e6)).astype(np.int64)
+    du, dv = _window_offsets(config.window_px)
+    uu, vv = center[:, :1] + du, center[:, 1:] + dv  # (N, w²)
+    inside = (uu >= 0) & (uu < W) & (vv >= 0) & (vv < H)
+    d = depth_m[np.clip(vv, 0, H - 1), np.clip(uu, 0, W - 1)]
+    ok = inside & (d >= config.min_depth_m) & (d <= config.max_depth_m)  # NaN compares False
+    count = ok.sum(axis=1)
+    ordered = np.sort(np.where(ok, d, np.inf), axis=1)
+    lo = np.take_along_axis(ordered, np.maximum(count - 1, 0)[:, None] // 2, axis=1)[:, 0]
+    hi = np.take_along_axis(ordered, (count // 2)[:, None], axis=1)[:, 0]
+    return np.where(count > 0, 0.5 * (lo + hi), np.nan)
+
+
+def deproject_landmarks(
+    uv_px: np.ndarray, depth_m: np.ndarray, intr: Intrinsics, config: DeprojectConfig = DeprojectConfig()
+) -> DeprojectedHand:
+    """21 landmarks ``uv_px`` (21, 2) (NaN = missing) with the colour-aligned depth image
+    ``depth_m`` (H, W, metres, 0 = no data) → camera-frame points, validity and acceptance."""
+    uv_px = np.asarray(uv_px, dtype=np.float64)
+    if uv_px.shape != (NUM_LANDMARKS, 2):
+        raise ValueError(f"uv_px must have shape (21, 2), got {uv_px.shape}")
+    if depth_m.ndim != 2 or depth_m.shape != (intr.height, intr.width):
+        raise ValueError(
+            f"depth_m must be the colour-aligned depth image (H, W) = ({intr.height}, {intr.width}) in "
+            f"metres, got shape {depth_m.shape}"
+        )
+    z = sample_depth(uv_px, depth_m, config)
+    valid = np.isfinite(z)
+    if config.mcp_fallback and valid[THUMB_MCP] != valid[INDEX_MCP]:
+        missing, donor = (THUMB_MCP, INDEX_MCP) if valid[INDEX_MCP] else (INDEX_MCP, THUMB_MCP)
+        if np.isfinite(uv_px[missing]).all():
+            z[missing], valid[missing] = z[donor], True
+    xy = pixels_to_normalised(uv_px, intr, config.undistort_iterations)
+    p_cam_m = np.concatenate([xy * z[:, None], z[:, None]], axis=1)
+    p_cam_m[~valid] = np.nan
+    accepted = bool(valid.sum() >= math.ceil(config.min_valid_fraction * NUM_LANDMARKS - 1e-9))
+    return DeprojectedHand(p_cam_m=p_cam_m, valid=valid, accepted=accepted)
