@@ -187,9 +187,13 @@ def test_cli_writes_mp4_and_rerun_and_reports_errors(moving: tuple[Path, np.ndar
         "--height",
         "96",
     ]
-    assert preview_main([*args, "--rerun", "--no-progress"]) == 0
-    assert len(_read_mp4(out)) == N_FRAMES
+    assert preview_main([*args, "--rerun", "--still", str(tmp_path / "still.png"), "--no-progress"]) == 0
+    video = _read_mp4(out)
+    assert len(video) == N_FRAMES
     assert out.with_suffix(".rrd").stat().st_size > 10_000
+    still = cv2.imread(str(tmp_path / "still.png"))[..., ::-1]
+    assert still.shape == video[0].shape
+    assert np.abs(still.astype(int) - video[N_FRAMES // 2]).mean() < 3.0  # the middle frame (mp4v-compressed)
     assert preview_main(["--repo-id", REPO_ID, "--root", str(tmp_path / "none"), "--out", str(out)]) == 1
     assert preview_main([*args[:4], "--episode", "3", "--out", str(out)]) == 1
 

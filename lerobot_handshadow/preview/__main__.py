@@ -37,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--urdf", type=Path, default=None,
                         help="SO-101 URDF with meshes (e.g. so101_new_calib.urdf); default: built-in model")
     parser.add_argument("--rerun", action="store_true", help="also write <out>.rrd for the rerun viewer")
+    parser.add_argument("--still", type=Path, default=None, help="also write the middle frame as this PNG")
     parser.add_argument("--height", type=int, default=360, help="panel height in pixels (default 360)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -54,12 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     urdf = str(args.urdf) if args.urdf else None
     config = PreviewConfig(urdf_path=urdf, panels=PanelConfig(height_px=args.height))
     rerun_path = args.out.with_suffix(".rrd") if args.rerun else None
+    progress = not args.no_progress
     try:
         if args.bag is not None:
-            source = BagSource(args.bag, args.config, progress=not args.no_progress)
+            source = BagSource(args.bag, args.config, progress=progress)
         else:
             source = DatasetSource(args.repo_id, args.root, args.episode)
-        report = render_preview(source, args.out, config, rerun_path, progress=not args.no_progress)
+        report = render_preview(source, args.out, config, rerun_path, args.still, progress=progress)
     except KeyboardInterrupt:
         logger.error("interrupted")
         return 130

@@ -122,7 +122,7 @@ def robot_panel(render_rgb: np.ndarray, tracking_error_deg: float | None) -> np.
     _label(image, "target", row=0, colour=(220, 0, 0))
     _label(image, "achieved", row=1, colour=(0, 160, 0))
     if tracking_error_deg is not None:
-        _label(image, f"max joint error {tracking_error_deg:4.1f} deg", row=2, colour=(20, 20, 20))
+        _label(image, f"max joint error {tracking_error_deg:4.1f} deg", row=2)
     return image
 
 

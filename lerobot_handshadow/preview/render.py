@@ -117,9 +117,10 @@ class _SimArm:
 
 def render_preview(
     source: PreviewSource, out_path: Path, config: PreviewConfig | None = None,
-    rerun_path: Path | None = None, progress: bool = True,
+    rerun_path: Path | None = None, still_path: Path | None = None, progress: bool = True,
 ) -> PreviewReport:
-    """Render every frame of ``source`` into ``out_path`` (MP4), optionally also a rerun ``.rrd``."""
+    """Render every frame of ``source`` into ``out_path`` (MP4), optionally also a rerun ``.rrd`` and a
+    PNG ``still_path`` of the middle frame."""
     config = config or PreviewConfig()
     if source.n_frames == 0:
         raise ValueError(f"{source.name}: nothing to preview (0 frames)")
@@ -144,7 +145,10 @@ def render_preview(
                 writer = cv2.VideoWriter(str(out_path), fourcc, source.fps, size_wh)
                 if not writer.isOpened():
                     raise OSError(f"cannot write {out_path} with OpenCV codec {config.fourcc!r}")
-            writer.write(np.ascontiguousarray(canvas[..., ::-1]))
+            bgr = np.ascontiguousarray(canvas[..., ::-1])
+            writer.write(bgr)
+            if still_path is not None and row == source.n_frames // 2:
+                cv2.imwrite(str(still_path), bgr)
             n_written += 1
             if rerun is not None:
                 rerun.log_frame(row, frame.t_s, frame.color_rgb, frame.depth_m, frame.p_base_m, target,
