@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import draccus
 import numpy as np
 import pytest
 from lerobot.teleoperators.utils import make_teleoperator_from_config
@@ -157,3 +158,9 @@ def test_bad_configuration_and_use_before_connect(
     teleop = _teleop(two_episodes[0], tmp_path)
     with pytest.raises(DeviceNotConnectedError):
         teleop.get_action()
+
+
+def test_command_line_flags_parse_as_lerobot_passes_them() -> None:
+    args = ["--repo_id=user/ds", "--episodes=[2, 0]", "--after_end=loop", "--fps=30", "--playback_rate=0.5"]
+    config = draccus.parse(config_class=HandshadowConfig, args=args)
+    assert (config.episodes, config.after_end, config.fps, config.playback_rate) == ([2, 0], "loop", 30, 0.5)

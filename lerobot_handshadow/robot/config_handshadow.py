@@ -50,6 +50,7 @@ class HandshadowConfig(TeleoperatorConfig):
     playback_rate: float = 1.0
     """Speed factor: 0.5 plays at half speed (intermediate actions linearly interpolated)."""
     after_end: AfterEnd = AfterEnd.HOLD
+    """After the last action: ``hold`` it, or ``loop`` (ramp back to the start and play again)."""
     lead_in_s: float = 3.0
     """Seconds the first action of each episode is held before it plays (the follower's approach)."""
     transition_speed: float = 30.0

@@ -26,7 +26,7 @@ class SimPhysicsConfig:
     max_force_nm: float = 3.0
     """Motor torque limit (N·m) of the 5 arm joints."""
     gripper_max_force_nm: float = 1.5
-    """Motor torque limit (N·m) of the gripper (LeRobot limits the real one to 50 %)."""
+    """Motor torque limit (N·m) of the gripper (LeRobot limits the real one to half its torque)."""
     gravity_m_s2: float = 9.81
     """Gravity magnitude along base −z (m/s²)."""
     ground_plane: bool = True
