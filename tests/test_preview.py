@@ -198,6 +198,23 @@ def test_cli_writes_mp4_and_rerun_and_reports_errors(moving: tuple[Path, np.ndar
     assert preview_main([*args[:4], "--episode", "3", "--out", str(out)]) == 1
 
 
+def test_rerun_logger_writes_images_depth_hand_target_and_robot(tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    from lerobot_handshadow.preview.rerun_log import RerunLogger
+
+    rrd = tmp_path / "scene.rrd"
+    logger = RerunLogger(rrd, CAMERA)
+    with SimScene() as scene:
+        for k in range(3):
+            p_base_m = np.full((21, 3), 0.2) + 0.01 * k
+            p_base_m[4] = np.nan  # a missing landmark
+            depth_m = np.full((H, W), 0.6, dtype=np.float32)
+            logger.log_frame(k, k / FPS, np.zeros((H, W, 3), np.uint8), depth_m, p_base_m, scene.tool_pose(),
+                             scene.chain_points_m(), scene.tool_pose())
+    logger.close()
+    assert rrd.stat().st_size > 1000
+
+
 def test_bag_without_a_hand_is_a_clear_error(
     sdk_bag: Path, hand_model_path: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

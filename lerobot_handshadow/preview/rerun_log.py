@@ -24,9 +24,13 @@ except ImportError:  # optional dependency (the [viz] extra)
 class RerunLogger:
     """Writes one preview to ``rrd_path``."""
 
-    def __init__(self, rrd_path: Path, camera: CameraModel | None, axis_length_m: float = 0.05) -> None:
+    def __init__(
+        self, rrd_path: Path, camera: CameraModel | None, axis_length_m: float = 0.05, jpeg_quality: int = 85
+    ) -> None:
         if rr is None:
             raise ImportError("--rerun needs rerun-sdk: pip install 'lerobot_teleoperator_handshadow[viz]'")
+        self.jpeg_quality = jpeg_quality
+        """Colour images are stored JPEG-compressed at this quality."""
         self._rec = rr.RecordingStream("lerobot_handshadow_preview")
         self._rec.save(str(rrd_path))
         self._rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -53,9 +57,10 @@ class RerunLogger:
         rec.set_time("frame", sequence=index)
         rec.set_time("time", duration=t_s)
         if self._has_camera:
-            rec.log("world/camera/image", rr.Image(color_rgb))
-            if depth_m is not None:
-                rec.log("world/camera/depth", rr.DepthImage(depth_m, meter=1.0))
+            rec.log("world/camera/image", rr.Image(color_rgb).compress(jpeg_quality=self.jpeg_quality))
+            if depth_m is not None:  # millimetres as uint16: half the size of float32 metres
+                depth_mm = np.round(np.clip(depth_m, 0.0, 65.535) * 1000.0).astype(np.uint16)
+                rec.log("world/camera/depth", rr.DepthImage(depth_mm, meter=1000.0))
         if p_base_m is not None and np.isfinite(p_base_m).any():
             rec.log("world/hand/landmarks", rr.Points3D(p_base_m[np.all(np.isfinite(p_base_m), axis=1)],
                                                         radii=0.004, colors=[255, 60, 60]))
