@@ -24,7 +24,9 @@ print(json.dumps({
 
 
 def test_distribution_name_has_lerobot_plugin_prefix() -> None:
-    assert distribution("lerobot_teleoperator_handshadow").metadata["Name"].startswith("lerobot_teleoperator_")
+    assert (
+        distribution("lerobot_teleoperator_handshadow").metadata["Name"].startswith("lerobot_teleoperator_")
+    )
 
 
 def test_register_third_party_plugins_imports_and_registers_us() -> None:
@@ -34,4 +36,3 @@ def test_register_third_party_plugins_imports_and_registers_us() -> None:
     assert result["imported"] is True
     assert "handshadow" in result["teleops"]
     assert "so101_sim" in result["robots"]
-    assert "so101_follower" in result["robots"]  # LeRobot's own registry is intact

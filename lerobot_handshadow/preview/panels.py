@@ -5,7 +5,7 @@
 2. the depth image as a colour map;
 3. the simulated SO-101 (rendered by ``SimScene``) with the target and achieved gripper points.
 
-Frames and units: ``uv_px`` pixels of the colour image; ``target_T_base`` a (4, 4) pose in the
+Frames and units: ``uv_px`` pixels of the colour image; ``target_pose_base`` a (4, 4) pose in the
 robot base frame (m); ``CameraModel.T_base_cam`` maps colour-camera optical coordinates to base.
 """
 
@@ -65,7 +65,7 @@ def _to_int_px(uv_px: np.ndarray) -> np.ndarray:
 
 
 def draw_hand_panel(
-    color_rgb: np.ndarray, uv_px: np.ndarray | None, target_T_base: np.ndarray | None,
+    color_rgb: np.ndarray, uv_px: np.ndarray | None, target_pose_base: np.ndarray | None,
     camera: CameraModel | None, gripper_open: float | None, config: PanelConfig,
 ) -> np.ndarray:
     """Colour frame with landmarks (``uv_px`` (21, 2), NaN rows skipped), target axes and gripper state.
@@ -82,9 +82,9 @@ def draw_hand_panel(
         # zero-length segments drawn with a thick round pen are dots, all in one call
         cv2.polylines(image, list(np.stack([dots, dots], axis=1)), False, (255, 40, 40),
                       2 * config.landmark_radius_px, cv2.LINE_AA)
-    if target_T_base is not None and camera is not None and np.all(np.isfinite(target_T_base)):
-        origin = target_T_base[:3, 3]
-        tips = origin + config.axis_length_m * target_T_base[:3, :3].T  # rows: x, y, z axis tips
+    if target_pose_base is not None and camera is not None and np.all(np.isfinite(target_pose_base)):
+        origin = target_pose_base[:3, 3]
+        tips = origin + config.axis_length_m * target_pose_base[:3, :3].T  # rows: x, y, z axis tips
         uv = camera.project(np.vstack([origin, tips]))
         if np.all(np.isfinite(uv)):
             o = tuple(_to_int_px(uv[0]).tolist())

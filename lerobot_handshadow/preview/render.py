@@ -97,10 +97,10 @@ class _SimArm:
         return float((self.commanded[5] - limits.gripper_lower_rad)
                      / (limits.gripper_upper_rad - limits.gripper_lower_rad))
 
-    def render(self, row: int, target_T_base: np.ndarray | None) -> np.ndarray:
+    def render(self, row: int, target_pose_base: np.ndarray | None) -> np.ndarray:
         """The robot panel: the arm, the target (red) and achieved (green) gripper points."""
         radius = self.config.marker_radius_m
-        p_target_m = None if target_T_base is None else target_T_base[:3, 3]
+        p_target_m = None if target_pose_base is None else target_pose_base[:3, 3]
         self.scene.set_marker("target", p_target_m, TARGET_RGBA, radius)
         self.scene.set_marker("achieved", self.scene.tool_pose()[:3, 3], ACHIEVED_RGBA, radius)
         error = self.errors_rad[row]
@@ -134,7 +134,7 @@ def render_preview(
         for row, frame in enumerate(tqdm(source, total=source.n_frames, desc=f"preview {source.name}",
                                          unit="frame", disable=not progress)):
             arm.follow(row, frame.q_rad, frame.gripper_rad, 1.0 / source.fps)
-            target = frame.target_T_base
+            target = frame.target_pose_base
             hand = draw_hand_panel(frame.color_rgb, frame.uv_px, target, source.camera, arm.gripper_open(),
                                    config.panels)
             depth = depth_panel(frame.depth_m, frame.color_rgb.shape[:2], config.panels)

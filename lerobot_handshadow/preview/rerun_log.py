@@ -49,7 +49,7 @@ class RerunLogger:
 
     def log_frame(
         self, index: int, t_s: float, color_rgb: np.ndarray, depth_m: np.ndarray | None,
-        p_base_m: np.ndarray | None, target_T_base: np.ndarray | None, chain_base_m: np.ndarray,
+        p_base_m: np.ndarray | None, target_pose_base: np.ndarray | None, chain_base_m: np.ndarray,
         tool_T_base: np.ndarray,
     ) -> None:
         """One timeline frame; ``chain_base_m`` (K, 3) are the arm's link origins, base to tool."""
@@ -69,8 +69,8 @@ class RerunLogger:
                                                         colors=[230, 230, 230]))
         else:
             rec.log("world/hand", rr.Clear(recursive=True))
-        if target_T_base is not None and np.all(np.isfinite(target_T_base)):
-            rec.log("world/target", _pose(target_T_base))
+        if target_pose_base is not None and np.all(np.isfinite(target_pose_base)):
+            rec.log("world/target", _pose(target_pose_base))
         rec.log("world/robot/chain", rr.LineStrips3D([chain_base_m], colors=[255, 140, 25], radii=0.008))
         rec.log("world/robot/tool", _pose(tool_T_base))
 

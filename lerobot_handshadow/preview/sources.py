@@ -2,7 +2,7 @@
 
 Each source yields ``PreviewFrame`` s on the recording's constant-rate timeline with the commanded
 joints (``q_rad`` (5,), ``gripper_rad``; radians, ``so101_new_calib`` convention) and, when known,
-the overlays: landmarks ``uv_px`` (21, 2) and ``p_base_m`` (21, 3), ``target_T_base`` (4, 4).
+the overlays: landmarks ``uv_px`` (21, 2) and ``p_base_m`` (21, 3), ``target_pose_base`` (4, 4).
 
 A converted dataset keeps its overlays in ``meta/handshadow/``: ``episode_<N:06d>.npz``
 (``convert.trajectory.Trajectory``; dataset frame ``i`` is trajectory row ``flatnonzero(keep)[i]``),
@@ -49,7 +49,7 @@ class PreviewFrame:
     gripper_rad: float
     uv_px: np.ndarray | None = None
     p_base_m: np.ndarray | None = None
-    target_T_base: np.ndarray | None = None  # noqa: N815 (the converter's name: pose T, target in base)
+    target_pose_base: np.ndarray | None = None
     """Requested ``gripper_frame_link`` pose, ``None`` (or NaN) where there is none."""
 
 
@@ -100,10 +100,11 @@ def _load_trajectory_rows(meta_dir: Path, episode: int, n_frames: int) -> dict[s
     with np.load(path) as data:
         rows = np.flatnonzero(data["keep"]) if "keep" in data else np.arange(len(data["t_s"]))
         if len(rows) != n_frames:
-            logger.warning("%s has %d kept frames but the episode has %d: overlays skipped", path, len(rows),
-                           n_frames)
+            logger.warning(
+                "%s has %d kept frames but the episode has %d: overlays skipped", path, len(rows), n_frames
+            )
             return None
-        overlays = {key: data[key][rows] for key in ("uv_px", "p_base_m", "target_T_base") if key in data}
+        overlays = {key: data[key][rows] for key in ("uv_px", "p_base_m", "target_pose_base") if key in data}
         if "target_valid" in data:
             overlays["target_valid"] = data["target_valid"][rows]
     return overlays
@@ -127,8 +128,9 @@ class DatasetSource(PreviewSource):
             raise ValueError(f"{where}: 'action' names are {names}, expected {list(ACTION_NAMES)}")
         depth_key = f"{image_key}_depth"
         self._keys = (image_key, depth_key if depth_key in meta.video_keys else None)
-        self._dataset = LeRobotDataset(repo_id, root=root, episodes=[episode], return_uint8=True,
-                                       depth_output_unit="m")
+        self._dataset = LeRobotDataset(
+            repo_id, root=root, episodes=[episode], return_uint8=True, depth_output_unit="m"
+        )
         table = self._dataset.hf_dataset.with_format("numpy")
         order = np.argsort(np.asarray(table["frame_index"]))
         meta_dir = self._dataset.root / HANDSHADOW_META
@@ -148,7 +150,7 @@ class DatasetSource(PreviewSource):
         valid = overlays.get("target_valid")
         for k, row in enumerate(self._order):
             item = self._dataset[int(row)]
-            target = overlays.get("target_T_base")
+            target = overlays.get("target_pose_base")
             yield PreviewFrame(
                 index=k,
                 t_s=k / self.fps,
@@ -158,7 +160,9 @@ class DatasetSource(PreviewSource):
                 gripper_rad=float(self._gripper_rad[k]),
                 uv_px=overlays["uv_px"][k] if "uv_px" in overlays else None,
                 p_base_m=overlays["p_base_m"][k] if "p_base_m" in overlays else None,
-                target_T_base=None if target is None or (valid is not None and not valid[k]) else target[k],
+                target_pose_base=None
+                if target is None or (valid is not None and not valid[k])
+                else target[k],
             )
 
 
@@ -192,9 +196,15 @@ class BagSource(PreviewSource):
         for frame in self._recording.iter_frames(fps=self._fps, with_depth=True, align=True):
             i = frame.index
             yield PreviewFrame(
-                index=i, t_s=frame.t_s, color_rgb=frame.color_rgb, depth_m=frame.depth_m, q_rad=traj.q_rad[i],
-                gripper_rad=float(traj.gripper_rad[i]), uv_px=traj.uv_px[i], p_base_m=traj.p_base_m[i],
-                target_T_base=traj.target_T_base[i] if traj.target_valid[i] else None,
+                index=i,
+                t_s=frame.t_s,
+                color_rgb=frame.color_rgb,
+                depth_m=frame.depth_m,
+                q_rad=traj.q_rad[i],
+                gripper_rad=float(traj.gripper_rad[i]),
+                uv_px=traj.uv_px[i],
+                p_base_m=traj.p_base_m[i],
+                target_pose_base=traj.target_pose_base[i] if traj.target_valid[i] else None,
             )
 
     def close(self) -> None:

@@ -1,0 +1,157 @@
+"""``python -m lerobot_handshadow.convert``: RealSense recordings of your hand → SO-101 LeRobotDataset."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import tempfile
+from pathlib import Path
+
+from lerobot_handshadow.convert.bag_reader import RecordingError
+
+logger = logging.getLogger("lerobot_handshadow.convert")
+
+EPILOG = """\
+examples:
+  # one recording → one episode, stored under ~/.cache/huggingface/lerobot/user/pick_cube
+  python -m lerobot_handshadow.convert --bag rec.bag --repo-id user/pick_cube --task "Pick up the cube"
+  # every .bag in a folder, your own camera pose and IK settings, replace an earlier dataset
+  python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/pick_cube --root data/pick_cube \\
+      --config configs/my_camera.yaml --overwrite
+  # the built-in sample (a rendered hand doing a pick-and-place), no recording needed
+  python -m lerobot_handshadow.convert --sample --repo-id local/handshadow_sample --root outputs/sample
+
+The dataset gets `action` and `observation.state` in the so101_follower's units (arm in degrees,
+gripper 0-100), the colour video as observation.images.egocentric, and meta/handshadow/ with a
+quality report (quality.json, one PNG per episode), the per-frame trajectories and the config used.
+observation.state is the previous action: the position a follower replaying the actions stands at.
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m lerobot_handshadow.convert",
+        description=__doc__.split(": ", 1)[1],
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    source = parser.add_argument_group("input")
+    source.add_argument(
+        "--bag",
+        action="append",
+        type=Path,
+        default=[],
+        metavar="PATH",
+        help="RealSense SDK .bag file or a folder of them; repeat for several (one episode each)",
+    )
+    source.add_argument(
+        "--sample",
+        action="store_true",
+        help="convert the built-in sample recording (generated deterministically) instead",
+    )
+    out = parser.add_argument_group("output")
+    out.add_argument("--repo-id", required=True, help="dataset id, e.g. user/pick_cube")
+    out.add_argument(
+        "--root", type=Path, default=None, help="dataset folder (default: $HF_LEROBOT_HOME/<repo-id>)"
+    )
+    out.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing dataset at --root once the new one is complete",
+    )
+    out.add_argument("--push-to-hub", action="store_true", help="upload with LeRobot's push_to_hub when done")
+    opts = parser.add_argument_group("conversion")
+    opts.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="YAML overriding any stage setting (see configs/default.yaml)",
+    )
+    opts.add_argument("--task", default=None, help="task text stored with every frame")
+    opts.add_argument(
+        "--fps", type=int, default=None, help="output frame rate (default: the colour stream's)"
+    )
+    opts.add_argument(
+        "--depth-video", action="store_true", help="also store the aligned depth as a LeRobot depth video"
+    )
+    opts.add_argument("--no-progress", action="store_true", help="no progress bars")
+    opts.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    return parser
+
+
+def collect_bags(paths: list[Path]) -> list[Path]:
+    """Expand folders into their ``*.bag`` files (sorted); every path must exist."""
+    bags: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            found = sorted(path.glob("*.bag"))
+            if not found:
+                raise RecordingError(f"{path}: folder contains no .bag files")
+            bags.extend(found)
+        elif path.exists():
+            bags.append(path)
+        else:
+            raise RecordingError(f"{path}: no such file or folder")
+    return bags
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+    )
+    if bool(args.bag) == args.sample:
+        build_parser().error("give --bag PATH (one or more) or --sample")
+
+    from lerobot.utils.constants import HF_LEROBOT_HOME
+
+    from lerobot_handshadow.convert.config import load_config
+    from lerobot_handshadow.convert.pipeline import convert_recordings
+    from lerobot_handshadow.convert.quality import format_table
+
+    try:
+        config = load_config(args.config)
+        if args.task:
+            config.task = args.task
+        if args.fps:
+            config.fps = args.fps
+        if args.depth_video:
+            config.output.depth_video = True
+        root = args.root or HF_LEROBOT_HOME / args.repo_id
+        with tempfile.TemporaryDirectory(prefix="handshadow-sample-") as tmp:
+            if args.sample:
+                from lerobot_handshadow.convert.sample import SampleConfig, write_sample_recording
+
+                bags = [Path(tmp) / "handshadow_sample.bag"]
+                logger.info("writing the built-in sample recording to %s", bags[0])
+                write_sample_recording(bags[0], SampleConfig())
+            else:
+                bags = collect_bags(args.bag)
+            result = convert_recordings(
+                bags,
+                args.repo_id,
+                root,
+                config,
+                overwrite=args.overwrite,
+                push_to_hub=args.push_to_hub,
+                progress=not args.no_progress,
+            )
+    except KeyboardInterrupt:
+        logger.error("interrupted: nothing was written")
+        return 130
+    except (OSError, ValueError, RuntimeError) as err:
+        logger.error("%s", err)
+        return 1
+    print(format_table(result.reports))
+    print(
+        f"\ndataset written to {result.root} ({len(result.reports)} episode(s)); "
+        f"quality report in {result.root / 'meta' / 'handshadow'}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

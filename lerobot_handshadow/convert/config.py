@@ -1,0 +1,92 @@
+"""The converter's whole configuration: one dataclass per stage, loadable from ``configs/*.yaml``.
+
+Every field has a documented default; a YAML file (``--config``) overrides any subset, e.g.::
+
+    camera: {preset: paper_stand}
+    ik: {z_min_m: 0.03}
+    joint_smoothing: {method: ema, ema_alpha: 0.5}
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+
+from lerobot_handshadow.convert.deproject import DeprojectConfig
+from lerobot_handshadow.convert.extrinsics import CameraPoseConfig
+from lerobot_handshadow.convert.filters import SmoothingConfig
+from lerobot_handshadow.convert.gaps import GapBridgingConfig
+from lerobot_handshadow.convert.gripper import GripperConfig
+from lerobot_handshadow.convert.hand_pose import HandPoseConfig
+from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig
+from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
+from lerobot_handshadow.convert.joint_smoothing import JointSmoothingConfig
+from lerobot_handshadow.robot.ik import IKConfig
+from lerobot_handshadow.robot.so101 import ActionUnits
+
+
+@dataclass
+class GapPolicyConfig:
+    """What happens to frames without a valid gripper target."""
+
+    bridging: GapBridgingConfig = field(default_factory=GapBridgingConfig)
+    """Interior gaps up to ``max_gap_s`` are interpolated in 3-D (camera frame) and marked bridged."""
+    trim_ends: bool = True
+    """Drop leading and trailing frames before the first / after the last valid target."""
+    # Longer interior gaps always hold the last action (the arm waits; nothing is invented).
+
+
+@dataclass
+class OutputConfig:
+    """What the LeRobotDataset contains besides ``action`` / ``observation.state``."""
+
+    camera_key: str = "egocentric"
+    """Colour frames are stored as ``observation.images.<camera_key>``."""
+    depth_video: bool = False
+    """Also store the aligned depth as ``observation.images.<camera_key>_depth`` (LeRobot depth video)."""
+    units: ActionUnits = ActionUnits.DEGREES
+    """Follower units: LeRobot's default degrees, or the paper's [-100, 100] range mode."""
+    vcodec: str = "libsvtav1"
+    """Video codec for LeRobot's encoder (``libsvtav1`` = LeRobot's default AV1, ``h264``, ...)."""
+    streaming_encoding: bool = True
+    """Encode video while frames are added (LeRobot's streaming encoder) instead of via PNG files."""
+
+
+@dataclass
+class ConvertConfig:
+    """All stages of ``bag → landmarks → 3-D → base frame → target → IK → gripper → smoothing → dataset``."""
+
+    fps: float | None = None
+    """Output frame rate; default: the colour stream's rate."""
+    task: str = "Pick up the object and place it at the target location."
+    urdf: str | None = None
+    """SO-101 URDF for kinematics (your calibrated one); default: the built-in official geometry."""
+    camera: CameraPoseConfig = field(default_factory=CameraPoseConfig)
+    detector: MediaPipeDetectorConfig = field(default_factory=MediaPipeDetectorConfig)
+    selection: HandSelectionConfig = field(default_factory=HandSelectionConfig)
+    deproject: DeprojectConfig = field(default_factory=DeprojectConfig)
+    landmark_smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
+    gaps: GapPolicyConfig = field(default_factory=GapPolicyConfig)
+    hand_pose: HandPoseConfig = field(default_factory=HandPoseConfig)
+    ik: IKConfig = field(default_factory=IKConfig)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    joint_smoothing: JointSmoothingConfig = field(default_factory=JointSmoothingConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+
+def load_config(path: str | Path | None) -> ConvertConfig:
+    """Defaults, overridden by the YAML file at ``path`` when given."""
+    if path is None:
+        return ConvertConfig()
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {path} does not exist")
+    with path.open() as stream:
+        return draccus.load(ConvertConfig, stream)
+
+
+def dump_config(config: ConvertConfig) -> str:
+    """The configuration as YAML (saved with every dataset for provenance)."""
+    return draccus.dump(config)

@@ -1,0 +1,106 @@
+"""LeRobotDataset output with the features lerobot-record writes for so101_follower, written atomically."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shutil
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+from lerobot.utils.feature_utils import hw_to_dataset_features
+
+from lerobot_handshadow.convert.config import OutputConfig
+from lerobot_handshadow.robot.so101 import ACTION_NAMES
+
+logger = logging.getLogger(__name__)
+
+ROBOT_TYPE = "so_follower"
+"""``robot_type`` that ``lerobot-record`` stores for ``--robot.type=so101_follower`` (``SOFollower.name``)."""
+HANDSHADOW_META = Path("meta") / "handshadow"
+"""Our extra files inside the dataset: quality report, plots, per-frame trajectories, config."""
+
+
+class OutputError(RuntimeError):
+    """The dataset root cannot be written (exists without --overwrite, not writable, ...)."""
+
+
+def dataset_features(height: int, width: int, output: OutputConfig) -> dict[str, dict]:
+    """Feature spec built the way lerobot-record builds it from the follower's hardware features."""
+    joints: dict[str, type | tuple] = dict.fromkeys(ACTION_NAMES, float)
+    cameras: dict[str, type | tuple] = {output.camera_key: (height, width, 3)}
+    if output.depth_video:
+        cameras[f"{output.camera_key}_depth"] = (height, width, 1)
+    return {
+        **hw_to_dataset_features(joints, "action"),
+        **hw_to_dataset_features({**joints, **cameras}, "observation"),
+    }
+
+
+def check_root(root: Path, overwrite: bool) -> None:
+    """Fail before any work if ``root`` cannot receive a dataset."""
+    if root.exists() and not overwrite:
+        raise OutputError(
+            f"{root} already exists; pass --overwrite to replace it (it is kept untouched otherwise)"
+        )
+    if root.exists() and not root.is_dir():
+        raise OutputError(f"{root} exists and is not a directory")
+    parent = root.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"cannot create the dataset's parent folder {parent}: {err.strerror}") from err
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"the dataset's parent folder {parent} is not writable")
+
+
+@contextlib.contextmanager
+def atomic_dataset_root(root: Path, overwrite: bool) -> Iterator[Path]:
+    """Yield a fresh temporary path beside ``root``; on success move it to ``root``.
+
+    On any exception (or Ctrl-C) the temporary folder is deleted and an existing ``root`` is
+    left exactly as it was. With ``overwrite`` an existing ``root`` is replaced only after the
+    new dataset is complete.
+    """
+    check_root(root, overwrite)
+    token = uuid.uuid4().hex[:8]
+    staging = root.parent / f".{root.name}.partial-{token}"
+    try:
+        yield staging
+        if not staging.is_dir():
+            raise OutputError(f"no dataset was written to {staging}")
+        old = root.parent / f".{root.name}.old-{token}"
+        if root.exists():
+            root.rename(old)
+        staging.rename(root)
+        shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+def frame_dict(
+    action: np.ndarray,
+    state: np.ndarray,
+    color_rgb: np.ndarray,
+    depth_m: np.ndarray | None,
+    task: str,
+    output: OutputConfig,
+) -> dict:
+    """One ``add_frame`` payload. Depth is stored in millimetres (uint16), LeRobot's depth unit."""
+    frame = {
+        "action": action.astype(np.float32),
+        "observation.state": state.astype(np.float32),
+        f"observation.images.{output.camera_key}": color_rgb,
+        "task": task,
+    }
+    if output.depth_video:
+        if depth_m is None:
+            raise ValueError("depth video requested but the frame carries no aligned depth")
+        frame[f"observation.images.{output.camera_key}_depth"] = np.round(
+            np.clip(depth_m, 0.0, 65.535) * 1000.0
+        ).astype(np.uint16)[..., None]
+    return frame

@@ -1,0 +1,114 @@
+"""Pass 1 over a recording: detect the followed hand and lift its landmarks to 3-D (camera frame).
+
+Streaming: frames are decoded in a background thread, only per-frame landmark arrays are kept
+(≈ 1 kB/frame), so memory stays flat in recording length. Depth is aligned to the colour image
+only in a window around the detected hand, which is all the deprojection needs.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_handshadow.convert.bag_reader import RealSenseRecording
+from lerobot_handshadow.convert.deproject import DeprojectConfig, deproject_landmarks
+from lerobot_handshadow.convert.hands.detector import HandDetector
+from lerobot_handshadow.convert.hands.tracking import HandSelector
+from lerobot_handshadow.convert.prefetch import prefetch
+from lerobot_handshadow.convert.timeline import TimelineReport
+from lerobot_handshadow.types import NUM_LANDMARKS
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class HandObservations:
+    """Per-frame detections of the followed hand on the recording's constant-rate timeline."""
+
+    t_s: np.ndarray
+    """(T,) timeline time."""
+    t_color_s: np.ndarray
+    """(T,) colour capture time."""
+    t_depth_s: np.ndarray
+    """(T,) paired depth capture time."""
+    uv_px: np.ndarray
+    """(T, 21, 2) pixel landmarks, NaN where no hand."""
+    detected: np.ndarray
+    """(T,) bool."""
+    p_cam_m: np.ndarray
+    """(T, 21, 3) camera-frame landmarks, NaN where no valid depth."""
+    landmark_valid: np.ndarray
+    """(T, 21) bool: the landmark has a 3-D position."""
+    hand_accepted: np.ndarray
+    """(T,) bool: the paper's 50 % rule passed."""
+    timeline: TimelineReport | None = None
+    """How the recording was resampled onto the constant-rate timeline."""
+
+
+def hand_roi_px(uv_px: np.ndarray, margin_px: int, width: int, height: int) -> tuple[int, int, int, int]:
+    """Bounding box (u0, v0, u1, v1) of the landmarks grown by ``margin_px``, clipped to the image."""
+    u0, v0 = np.floor(np.nanmin(uv_px, axis=0)).astype(int) - margin_px
+    u1, v1 = np.ceil(np.nanmax(uv_px, axis=0)).astype(int) + margin_px + 1
+    return max(u0, 0), max(v0, 0), min(u1, width), min(v1, height)
+
+
+def observe_hand(
+    recording: RealSenseRecording,
+    detector: HandDetector,
+    selector: HandSelector,
+    deproject: DeprojectConfig,
+    fps: float,
+    progress: bool = True,
+) -> HandObservations:
+    """Detect, select and deproject the followed hand in every timeline frame of ``recording``."""
+    intr = recording.color_intrinsics
+    aligner = recording.aligner
+    margin_px = deproject.window_px
+    columns: dict[str, list] = {k: [] for k in ("t", "tc", "td", "uv", "det", "p", "ok", "acc")}
+    frames = prefetch(recording.iter_frames(fps=fps, with_depth=True, align=False))
+    total = int(recording.duration_s * fps) + 1
+    for frame in tqdm(
+        frames, total=total, desc=f"detect {recording.path.name}", unit="frame", disable=not progress
+    ):
+        hand = selector.update(detector.detect(frame.color_rgb, frame.t_s), frame.t_s)
+        uv = np.full((NUM_LANDMARKS, 2), np.nan)
+        p_cam = np.full((NUM_LANDMARKS, 3), np.nan)
+        ok = np.zeros(NUM_LANDMARKS, dtype=bool)
+        accepted = False
+        if hand is not None:
+            uv = hand.uv_px
+            roi = hand_roi_px(uv, margin_px, intr.width, intr.height)
+            depth_m = aligner.align(frame.depth_raw, roi_px=roi)
+            p_cam, ok, accepted = deproject_landmarks(uv, depth_m, intr, deproject)
+        for key, value in zip(
+            columns,
+            (frame.t_s, frame.t_color_s, frame.t_depth_s, uv, hand is not None, p_cam, ok, accepted),
+            strict=True,
+        ):
+            columns[key].append(value)
+    if not columns["t"]:
+        raise ValueError(f"{recording.path}: the recording has no frames on its timeline")
+    report = recording.last_report
+    if report is not None and (report.dropped_color or report.duplicated_color):
+        logger.warning(
+            "%s: %d colour frames dropped, %d duplicated to keep %g fps (max offset %.1f ms)",
+            recording.path.name,
+            report.dropped_color,
+            report.duplicated_color,
+            fps,
+            report.max_color_offset_s * 1e3,
+        )
+    return HandObservations(
+        timeline=report,
+        t_s=np.asarray(columns["t"]),
+        t_color_s=np.asarray(columns["tc"]),
+        t_depth_s=np.asarray(columns["td"]),
+        uv_px=np.asarray(columns["uv"]),
+        detected=np.asarray(columns["det"]),
+        p_cam_m=np.asarray(columns["p"]),
+        landmark_valid=np.asarray(columns["ok"]),
+        hand_accepted=np.asarray(columns["acc"]),
+    )

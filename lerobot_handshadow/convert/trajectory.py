@@ -1,0 +1,69 @@
+"""Per-frame result of retargeting one recording, saved beside the dataset for previews and audits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Trajectory:
+    """T frames on the recording's constant-rate timeline. NaN marks missing values.
+
+    Frames: ``cam`` = colour camera optical frame, ``base`` = SO-101 base_link; metres, radians.
+    """
+
+    t_s: np.ndarray
+    """(T,) timeline time ``index / fps``."""
+    t_color_s: np.ndarray
+    """(T,) capture time of the colour image used for the frame."""
+    t_depth_s: np.ndarray
+    """(T,) capture time of the depth image paired with it."""
+    uv_px: np.ndarray
+    """(T, 21, 2) detected pixel landmarks of the followed hand."""
+    detected: np.ndarray
+    """(T,) bool: the followed hand was detected."""
+    p_cam_m: np.ndarray
+    """(T, 21, 3) deprojected landmarks, before bridging and smoothing."""
+    hand_accepted: np.ndarray
+    """(T,) bool: enough landmarks had valid depth (the paper's 50 % rule)."""
+    p_base_m: np.ndarray
+    """(T, 21, 3) bridged + smoothed landmarks in the base frame."""
+    bridged: np.ndarray
+    """(T,) bool: the frame's hand was interpolated across a short gap."""
+    target_pose_base: np.ndarray
+    """(T, 4, 4) requested ``gripper_frame_link`` pose."""
+    target_valid: np.ndarray
+    """(T,) bool: a gripper target exists for the frame."""
+    q_ik_rad: np.ndarray
+    """(T, 5) IK solution per frame before joint smoothing."""
+    gripper_raw_rad: np.ndarray
+    """(T,) gripper joint angle before smoothing."""
+    ik_position_error_m: np.ndarray
+    """(T,) ``‖FK(q_ik) − target‖`` position."""
+    ik_orientation_error_rad: np.ndarray
+    """(T,) rotation angle between FK(q_ik) and the target."""
+    ik_reachable: np.ndarray
+    """(T,) bool: the target was reachable (not moved to the nearest reachable point)."""
+    q_rad: np.ndarray
+    """(T, 5) final arm joints (smoothed; long gaps hold the last value)."""
+    gripper_rad: np.ndarray
+    """(T,) final gripper joint angle."""
+    action: np.ndarray
+    """(T, 6) follower action (``so101_follower`` units)."""
+    keep: np.ndarray
+    """(T,) bool: frame is written to the episode (leading/trailing frames without a hand trimmed)."""
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.t_s)
+
+    def save(self, path: Path) -> None:
+        np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in fields(self)})
+
+    @classmethod
+    def load(cls, path: Path) -> Trajectory:
+        with np.load(path) as data:
+            return cls(**{f.name: data[f.name] for f in fields(cls)})
