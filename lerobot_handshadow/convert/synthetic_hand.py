@@ -5,7 +5,7 @@ anatomical hand is built in a palm frame (metres; x towards the little finger, y
 towards the fingers, z out of the back of the hand; right hand): wrist, MCP knuckles, bone lengths
 of an adult hand, the index finger and thumb in a pad-to-pad pinch that opens with one posture
 parameter ``s ∈ [0, 1]`` (0: tips touching, 1: thumb spread in an "L" with a straight index), the
-other three fingers curled beside it. ``s`` is found by bisection so that the gripper estimator
+other three fingers curled beside it. ``s`` is solved for (regula falsi) so that the gripper estimator
 reads exactly the requested opening; the hand is then moved rigidly so that its paper hand frame,
 mapped through ``hand_pose.R_HAND_TOOL`` and the tool offset, is exactly the requested tool pose.
 Because the hand-frame construction commutes with rigid motions the recovery is exact.
@@ -116,25 +116,36 @@ def anatomical_hand(s: float, anatomy: HandAnatomy = HandAnatomy()) -> np.ndarra
 
 
 def _aperture_for_phi(phi_rad: float, config: SyntheticHandConfig) -> float:
-    """Bisection for the aperture ``s`` whose tips open by ``phi_rad`` (0 if the closed pinch is wider)."""
+    """The aperture ``s`` whose tips open by ``phi_rad`` (0 if the closed pinch is already wider):
+    φ(s) rises monotonically, so the Illinois (regula falsi) method brackets and converges in ~10 steps."""
 
-    def phi_of(s: float) -> float:
+    def residual(s: float) -> float:
         measured = opening_angle(anatomical_hand(s, config.anatomy), _ALL_VALID, config.gripper)
         if measured is None:
             raise ValueError("synthetic hand: a fingertip lies on the knuckle midpoint; check HandAnatomy")
-        return measured[0]
+        return measured[0] - phi_rad
 
-    if phi_rad <= phi_of(0.0):
-        return 0.0
-    if phi_rad > phi_of(1.0):
-        raise ValueError(
-            f"opening φ = {phi_rad:.3f} rad is wider than the synthetic hand opens ({phi_of(1.0):.3f} rad)"
-        )
     lo, hi = 0.0, 1.0
-    for _ in range(48):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if phi_of(mid) < phi_rad else (lo, mid)
-    return 0.5 * (lo + hi)
+    f_lo, f_hi = residual(lo), residual(hi)
+    if f_lo >= 0.0:
+        return 0.0
+    if f_hi < 0.0:
+        raise ValueError(
+            f"opening φ = {phi_rad:.3f} rad is wider than the synthetic hand opens ({f_hi + phi_rad:.3f} rad)"
+        )
+    side = 0
+    for _ in range(60):
+        s = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+        f = residual(s)
+        if abs(f) < 1e-13 or hi - lo < 1e-14:
+            return s
+        if f < 0.0:
+            lo, f_lo = s, f
+            f_hi, side = (f_hi * 0.5, -1) if side == -1 else (f_hi, -1)
+        else:
+            hi, f_hi = s, f
+            f_lo, side = (f_lo * 0.5, 1) if side == 1 else (f_lo, 1)
+    return s
 
 
 def hand_landmarks_for_gripper(
