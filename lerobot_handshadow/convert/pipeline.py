@@ -23,6 +23,7 @@ from lerobot_handshadow.convert.dataset_writer import (
     HANDSHADOW_META,
     ROBOT_TYPE,
     atomic_dataset_root,
+    check_root,
     dataset_features,
     frame_dict,
 )
@@ -132,6 +133,7 @@ def convert_recordings(
     """
     if not bags:
         raise ValueError("no recordings given")
+    check_root(root, overwrite)  # fail before any work
     chain = load_chain(config.urdf or BUILTIN_URDF)
     recordings = [open_recording(path) for path in bags]  # validates every bag before any work
     try:
