@@ -57,3 +57,46 @@ def hand_model_path() -> Path:
     from lerobot_handshadow.convert.hand_model import ensure_hand_model
 
     return ensure_hand_model()
+
+
+@pytest.fixture(scope="session")
+def converted_dataset(tmp_path_factory: pytest.TempPathFactory):
+    """A dataset converted by the real pipeline from a ground-truth recording (15 fps, 640×480).
+
+    Landmarks come from a replay file of the true pixels (the MediaPipe path is tested on the
+    real hand video and on the rendered sample); three frames have no hand, to exercise bridging.
+    """
+    from types import SimpleNamespace
+
+    from synthetic_recordings import write_ground_truth_recording
+
+    from lerobot_handshadow.convert.config import ConvertConfig
+    from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
+    from lerobot_handshadow.convert.pipeline import convert_recordings
+    from lerobot_handshadow.convert.sample import SampleConfig
+    from lerobot_handshadow.convert.trajectory import Trajectory
+
+    work = tmp_path_factory.mktemp("converted")
+    bag, landmarks, root = work / "gt.bag", work / "gt.landmarks.json", work / "dataset"
+    truth = write_ground_truth_recording(
+        bag, landmarks, SampleConfig(duration_s=4.0, fps=15.0), drop_frames=(20, 21)
+    )
+    result = convert_recordings(
+        [bag],
+        "local/handshadow_gt",
+        root,
+        ConvertConfig(),
+        detector=ReplayDetector(landmarks),
+        progress=False,
+    )
+    trajectory = Trajectory.load(root / "meta" / "handshadow" / "episode_000000.npz")
+    return SimpleNamespace(
+        root=root,
+        repo_id="local/handshadow_gt",
+        bag=bag,
+        landmarks=landmarks,
+        truth=truth,
+        trajectory=trajectory,
+        reports=result.reports,
+        fps=15,
+    )

@@ -1,0 +1,86 @@
+"""Fast synthetic recordings with known ground truth, for end-to-end converter tests.
+
+The scripted pick-and-place of the built-in sample (``sample_truth``: joint trajectory → FK →
+the hand asking for that pose) is written as an SDK-layout bag without the slow ray-cast render:
+the colour image is a plain backdrop (the landmarks come from a replay file holding the true
+pixels) and the depth image is the table plane (base z = 0) with a disc of each landmark's depth,
+the nearest surface winning, as a real depth camera sees a hand over a table.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
+from lerobot_handshadow.convert.hands.replay_detector import save_detections
+from lerobot_handshadow.convert.sample import SampleConfig, SampleTruth, sample_truth
+from lerobot_handshadow.types import HandDetection, RigidTransform
+
+DISC_RADIUS_PX = 4.0
+"""Radius of each landmark's depth disc (a finger is ~8 px wide at 0.5 m for a D435 at 640×480)."""
+
+
+def table_depth_m(config: SampleConfig, T_base_cam: np.ndarray) -> np.ndarray:
+    """Depth (H, W) of the table plane z_base = 0 along the camera's optical axis; 0 where not seen."""
+    intr = config.intrinsics
+    v, u = np.mgrid[0 : intr.height, 0 : intr.width].astype(np.float64)
+    rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1)
+    down = rays @ T_base_cam[2, :3]
+    with np.errstate(divide="ignore"):
+        depth = np.where(down < 0.0, -T_base_cam[2, 3] / down, 0.0)
+    return depth.astype(np.float32)
+
+
+def hand_depth_m(table_m: np.ndarray, uv_px: np.ndarray, z_m: np.ndarray, radius_px: float) -> np.ndarray:
+    """``table_m`` with a disc of depth ``z_m[j]`` around each landmark ``uv_px[j]``, nearest wins."""
+    depth = table_m.copy()
+    h, w = depth.shape
+    u0, v0 = np.maximum(np.floor(uv_px.min(axis=0) - radius_px).astype(int), 0)
+    u1, v1 = np.ceil(uv_px.max(axis=0) + radius_px).astype(int) + 1
+    u1, v1 = min(u1, w), min(v1, h)
+    if u0 >= u1 or v0 >= v1:
+        return depth
+    v, u = np.mgrid[v0:v1, u0:u1]
+    inside = (u[None] - uv_px[:, 0, None, None]) ** 2 + (
+        v[None] - uv_px[:, 1, None, None]
+    ) ** 2 <= radius_px**2
+    discs = np.where(inside, z_m[:, None, None], np.inf).min(axis=0)
+    window = depth[v0:v1, u0:u1]
+    cover = np.isfinite(discs) & ((window == 0) | (discs < window))
+    window[cover] = discs[cover]
+    return depth
+
+
+def write_ground_truth_recording(
+    bag: Path, landmarks: Path, config: SampleConfig, drop_frames: tuple[int, ...] = ()
+) -> SampleTruth:
+    """Write ``bag`` and the replay file ``landmarks`` (true pixels) for the scripted motion.
+
+    ``drop_frames``: frame indices whose landmarks are left out of the replay file (the hand is
+    "lost" there), to exercise gap bridging and holding.
+    """
+    truth = sample_truth(config)
+    intr = config.intrinsics
+    table = table_depth_m(config, truth.T_base_cam)
+    backdrop = np.full((intr.height, intr.width, 3), 120, dtype=np.uint8)
+    backdrop[..., 0] = np.linspace(60, 200, intr.width, dtype=np.uint8)[None]
+    detections: list[list[HandDetection]] = []
+    with RealSenseBagWriter(
+        bag,
+        intr,
+        intr,
+        RigidTransform.identity(),
+        config.depth_units_m,
+        color_fps=config.fps,
+        depth_fps=config.fps,
+    ) as writer:
+        for k, t_s in enumerate(truth.t_s):
+            depth = hand_depth_m(table, truth.uv_px[k], truth.p_cam_m[k, :, 2], DISC_RADIUS_PX)
+            writer.add_depth(float(t_s), np.rint(depth / config.depth_units_m).astype(np.uint16))
+            writer.add_color(float(t_s), backdrop)
+            hand = HandDetection(uv_px=truth.uv_px[k], presence=np.ones(21), handedness="Right", score=1.0)
+            detections.append([] if k in drop_frames else [hand])
+    save_detections(landmarks, truth.t_s, detections)
+    return truth
