@@ -183,6 +183,26 @@ def test_trajectory_warm_start_keeps_the_branch_and_skips_missing_frames() -> No
     assert np.median(r.iterations[valid]) <= 3
 
 
+def test_keyframed_trajectory_matches_frame_by_frame_solving() -> None:
+    t = np.linspace(0.0, 3.0, 91)
+    q = np.stack([
+        -0.4 + 0.3 * np.sin(t), 0.2 * np.cos(2 * t), -0.3 + 0.2 * t / 3, 1.0 + 0.2 * np.sin(3 * t),
+        0.8 * np.sin(1.5 * t),
+    ], axis=1)
+    valid = np.ones(len(t), dtype=bool)
+    valid[[5, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 77]] = False  # single drop-outs and a long gap
+    T = CHAIN.fk(q)
+    one_by_one = solve_ik_trajectory(CHAIN, T, valid, q[0], IKConfig(keyframe_stride=1, z_min_m=None))
+    for stride in (3, 8, 200):
+        keyed = solve_ik_trajectory(CHAIN, T, valid, q[0], IKConfig(keyframe_stride=stride, z_min_m=None))
+        np.testing.assert_array_equal(np.isnan(keyed.q_rad), ~valid[:, None].repeat(5, axis=1))
+        assert keyed.reachable[valid].all() and keyed.position_error_m[valid].max() <= 1e-4
+        assert np.degrees(np.abs(keyed.q_rad - one_by_one.q_rad)[valid].max()) < 0.25
+        assert np.degrees(np.abs(keyed.q_rad - q)[valid].max()) < 0.25
+    with pytest.raises(ValueError, match="keyframe_stride"):
+        IKConfig(keyframe_stride=0)
+
+
 def test_any_user_urdf_is_solved(tmp_path: Path) -> None:
     """A user's own calibrated SO-101 (joint origins moved by a few mm / degrees) is solved as well."""
     text = BUILTIN_URDF.read_text()

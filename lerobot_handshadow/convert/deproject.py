@@ -13,6 +13,7 @@ normalised image coordinates; ``uv_px`` has its origin at the centre of the top-
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -129,6 +130,7 @@ def project_points(p_cam_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
     return np.stack([intr.fx * x + intr.cx, intr.fy * y + intr.cy], axis=1)
 
 
+@functools.cache
 def _window_offsets(window_px: int) -> tuple[np.ndarray, np.ndarray]:
     half = window_px // 2
     dv, du = np.mgrid[-half : half + 1, -half : half + 1]
@@ -141,18 +143,21 @@ def sample_depth(
     """(N,) robust depth (m) at pixels ``uv_px`` (N, 2): median of the valid pixels in the window,
     NaN where the window holds none (or the pixel is NaN / outside the image)."""
     H, W = depth_m.shape
-    finite = np.isfinite(uv_px).all(axis=1)
-    center = np.rint(np.where(finite[:, None], uv_px, -1e6)).astype(np.int64)
+    center = np.rint(uv_px)
+    center[~np.isfinite(center).all(axis=1)] = -1e6
+    center = center.astype(np.int64)
     du, dv = _window_offsets(config.window_px)
     uu, vv = center[:, :1] + du, center[:, 1:] + dv  # (N, w²)
-    inside = (uu >= 0) & (uu < W) & (vv >= 0) & (vv < H)
-    d = depth_m[np.clip(vv, 0, H - 1), np.clip(uu, 0, W - 1)]
-    ok = inside & (d >= config.min_depth_m) & (d <= config.max_depth_m)  # NaN compares False
+    d = depth_m.take(vv * W + uu, mode="clip")
+    ok = (d >= config.min_depth_m) & (d <= config.max_depth_m)  # NaN compares False
+    half = config.window_px // 2
+    if center.min() < half or center[:, 0].max() >= W - half or center[:, 1].max() >= H - half:
+        ok &= (uu >= 0) & (uu < W) & (vv >= 0) & (vv < H)  # some window pokes out of the image
     count = ok.sum(axis=1)
     ordered = np.sort(np.where(ok, d, np.inf), axis=1)
-    lo = np.take_along_axis(ordered, np.maximum(count - 1, 0)[:, None] // 2, axis=1)[:, 0]
-    hi = np.take_along_axis(ordered, (count // 2)[:, None], axis=1)[:, 0]
-    return np.where(count > 0, 0.5 * (lo + hi), np.nan)
+    rows = np.arange(len(ordered))
+    median = 0.5 * (ordered[rows, np.maximum(count - 1, 0) // 2] + ordered[rows, count // 2])
+    return np.where(count > 0, median, np.nan)
 
 
 def deproject_landmarks(

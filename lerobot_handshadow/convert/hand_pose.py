@@ -26,6 +26,7 @@ from the knuckles to the pinch point between thumb and index tips, where the gri
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -82,8 +83,13 @@ def hand_tool_rotation(thumb_jaw: Literal["moving", "fixed"] = "moving") -> np.n
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
-    n = float(np.sqrt(v @ v))
+    n = math.sqrt(float(v @ v))
     return (v / n if n > 0.0 else v), n
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross costs tens of µs on tiny inputs)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def hand_frame(
@@ -109,10 +115,10 @@ def hand_frame(
         d, _ = _unit(c - p_m[WRIST])
     else:
         return None
-    e3, sin_angle = _unit(np.cross(e1, d))
+    e3, sin_angle = _unit(_cross(e1, d))
     if sin_angle < config.min_sin_angle:
         return None
-    e2 = np.cross(e3, e1)
+    e2 = _cross(e3, e1)
     return c, np.stack([e1, e2, e3], axis=1), fallback
 
 

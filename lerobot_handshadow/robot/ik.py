@@ -6,7 +6,8 @@ Task levels, each solved in the null space of the ones above (damped pseudo-inve
 2. approach direction (tool z): what the arm can reach of it once the position is fixed, i.e. the
    requested approach projected onto the reachable directions;
 3. roll about the approach (angle of the requested x/y axes in the tool's xy plane);
-4. posture: the freedom left (directions the orientation hardly depends on) stays at the seed.
+4. posture: the freedom left (directions the orientation hardly depends on) stays near the anchor
+   (the previous frame), instead of drifting far for a negligible orientation gain.
 
 Joint limits hold inside the solver: a joint at a limit whose step would push it out is dropped for
 that iteration (active set, per level: the position level keeps joints only lower levels push out),
@@ -14,12 +15,16 @@ and every iterate is clipped, so no result ever leaves the limits. Unreachable p
 the nearest reachable point (Sugihara's error-dependent damping) and are flagged per frame; a trust
 radius halves after any step that made things worse. Targets below ``z_min_m`` are raised to it and
 flagged. Singular configurations (arm stretched, wrist above the base) stay finite through damping.
-Everything is vectorised over N independent problems; trajectories are solved frame by frame with a
-warm start from the previous solution, which keeps the elbow and roll branch.
+A problem stops once its position is met and its last step did what the linearisation predicted,
+so a warm-started frame usually needs one step. Everything is vectorised over N independent
+problems; trajectories are warm-started along time (keyframes in order, the frames between them in
+one batch from interpolated neighbours), which keeps the elbow and roll branch.
 """
 
 from __future__ import annotations
 
+import functools
+import itertools
 import logging
 from dataclasses import dataclass, fields
 
@@ -50,19 +55,29 @@ class IKConfig:
     """Gain of the approach and roll levels in [0, 1]; 0 solves for position only."""
     orientation_damping: float = 0.05
     """Damping of the approach and roll levels (dimensionless, like the angular Jacobian)."""
-    posture_gain: float = 1.0
-    """Gain in [0, 1] pulling the joints left free by all tasks back to the seed (previous frame)."""
+    posture_gain: float = 0.3
+    """Gain in [0, 1] pulling the joints left free by all tasks towards the anchor (previous frame);
+    higher holds weakly determined directions steadier, lower couples frames less."""
     max_step_rad: float = 0.3
     """Largest joint change per iteration (initial trust radius; it halves after a step that made the
     errors worse and grows back after one that helped)."""
     reach_tol_m: float = 1e-3
     """A frame is ``reachable`` when its final position error is at most this."""
+    extrapolate_seed: bool = True
+    """Trajectories: seed each keyframe at constant joint velocity from the two previous ones (the
+    posture level still pulls towards the previous one); fewer iterations."""
+    keyframe_stride: int = 8
+    """Trajectories: every this many frames one is solved after the other (warm start); the frames in
+    between are then solved in one vectorised batch from interpolated neighbours. 1 = all in turn."""
     z_min_m: float | None = 0.05
     """Targets below this base-frame height are raised to it (``clamped_to_floor``); None disables."""
 
     def __post_init__(self) -> None:
-        if self.max_iters < 1:
-            raise ValueError(f"IKConfig.max_iters must be ≥ 1, got {self.max_iters}")
+        if self.max_iters < 1 or self.keyframe_stride < 1:
+            raise ValueError(
+                f"IKConfig.max_iters and keyframe_stride must be ≥ 1, got {self.max_iters} and "
+                f"{self.keyframe_stride}"
+            )
         if not 0.0 <= self.orientation_weight <= 1.0:
             raise ValueError(
                 f"IKConfig.orientation_weight must be in [0, 1], got {self.orientation_weight}"
@@ -120,6 +135,11 @@ _I2, _I3 = np.eye(2), np.eye(3)
 _TILT_ROWS, _TILT_SIGN = np.array([1, 0]), np.array([[-1.0], [1.0]])
 
 
+@functools.cache
+def _eye(n: int) -> np.ndarray:
+    return np.eye(n)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product along the last axis of (..., 3) arrays."""
     return a[..., _C1] * b[..., _C2] - a[..., _C2] * b[..., _C1]
@@ -147,10 +167,8 @@ class _Evaluation:
     """(N, 2, 1) rotation vector about tool x, y turning the achieved approach onto the requested one."""
     e_r: np.ndarray
     """(N, 1, 1) roll about the approach: angle of the requested x/y axes in the tool's xy plane."""
-    cos_orientation: np.ndarray
-    """(N,) cosine of the full orientation error."""
-    approach_rad: np.ndarray
-    """(N,) approach error angle."""
+    R_rel: np.ndarray
+    """(N, 3, 3) requested orientation in tool coordinates."""
     J_p: np.ndarray
     """(N, 3, n) position Jacobian, base frame."""
     J_o: np.ndarray
@@ -169,8 +187,7 @@ def _evaluate(chain: SerialChain, q: np.ndarray, p_t: np.ndarray, R_t: np.ndarra
         e_p=p_t - T[:, :3, 3:],
         e_a=tilt * (approach / np.maximum(sin, 1e-12)),
         e_r=roll,
-        cos_orientation=(R_rel[:, 0, 0] + R_rel[:, 1, 1] + R_rel[:, 2, 2] - 1.0) * 0.5,
-        approach_rad=approach[:, 0, 0],
+        R_rel=R_rel,
         J_p=_cross(w, T[:, None, :3, 3] - p_joints).transpose(0, 2, 1),
         J_o=(w @ R).transpose(0, 2, 1),
     )
@@ -180,11 +197,10 @@ def _prioritised_step(
     ev: _Evaluation, d: np.ndarray, lam_p2: np.ndarray, lam_o2: float, config: IKConfig,
     free_p: np.ndarray | None = None, free_o: np.ndarray | None = None, position_only: bool = False,
 ) -> np.ndarray:
-    """Joint step (N, n, 1) for the task levels. ``d`` (N, n, 1) is the offset from the seed, ``lam_p2``
-    (N, 1, 1) and ``lam_o2`` the squared position / orientation damping. Joints with ``free_p`` (N, 1, n)
-    False are locked for the position level, those with ``free_o`` False (a superset) also for the
-    lower levels."""
-    n = ev.J_p.shape[2]
+    """Joint step (N, n, 1) for the task levels. ``d`` (N, n, 1) is the offset from the posture anchor,
+    ``lam_p2`` (N, 1, 1) and ``lam_o2`` the squared position / orientation damping. Joints with
+    ``free_p`` (N, 1, n) False are locked for the position level, those with ``free_o`` False (a
+    superset) also for the lower levels."""
     J_p = ev.J_p if free_p is None else ev.J_p * free_p
     J_pT = J_p.transpose(0, 2, 1)
     JJt = J_p @ J_pT
@@ -192,13 +208,14 @@ def _prioritised_step(
         return J_pT @ (_inv_sym3(JJt + lam_p2 * _I3) @ ev.e_p)
     # Two damped systems at once: the step's (large far from / beyond reach) and a lightly damped one
     # for the null-space projector, so lower levels never move the tool point.
+    eye_n = _eye(J_p.shape[2])
     if free_o is None:
-        J_n, JJt_n, keep = J_p, JJt, np.eye(n)
+        J_n, JJt_n, keep = J_p, JJt, eye_n
         J_o = ev.J_o
     else:
         J_n = ev.J_p * free_o
         JJt_n = J_n @ J_n.transpose(0, 2, 1)
-        keep = np.eye(n) * free_o
+        keep = eye_n * free_o
         J_o, d = ev.J_o * free_o, d * free_o.transpose(0, 2, 1)
     M = np.stack([JJt + lam_p2 * _I3, JJt_n + config.damping_m**2 * _I3], axis=1)
     inv = _inv_sym3(M)
@@ -213,22 +230,25 @@ def _prioritised_step(
     A3 = J_r @ N2
     X3 = (N2 @ A3.transpose(0, 2, 1)) / ((A3 * A3).sum(axis=2, keepdims=True) + lam_o2)
     dq = dq + X3 * (config.orientation_weight * ev.e_r - J_r @ dq)
-    # Posture: whatever freedom is left (directions the orientation barely depends on, σ ≲ damping) stays
-    # at the seed instead of drifting far for a negligible orientation gain.
+    # Posture: whatever freedom is left (directions the orientation barely depends on, σ ≲ damping) is
+    # pulled towards the anchor.
     return dq - config.posture_gain * ((N2 - X3 @ A3) @ (d + dq))
 
 
 def _solve(
-    chain: SerialChain, T_t: np.ndarray, q0: np.ndarray, config: IKConfig
+    chain: SerialChain, T_t: np.ndarray, q0: np.ndarray, config: IKConfig, q_anchor: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Iterate N problems. A problem stops, without taking its last step, once that step is below
-    ``step_tol_rad`` with the position met (or below a tenth of it: stalled at the nearest reachable
-    point). Returns q (N, n) and, at that q, position error (N,), cosine of the orientation error (N,),
-    approach error (N,), and the number of steps taken (N,)."""
+    """Iterate N problems from seeds ``q0`` (N, n); the posture level pulls towards ``q_anchor``
+    (default: the seeds). A problem stops when its position is met and its last step did what the
+    linearisation predicted (the next one would be negligible), or when its next step would be below
+    ``step_tol_rad`` with the position met or no longer improving (nearest reachable point); that
+    step is then not taken. Returns q (N, n) and, at that q, position error (N,), cosine of the
+    orientation error (N,), approach error (N,), and the number of steps taken (N,)."""
     lo, hi = chain.lower_rad, chain.upper_rad
     N = len(q0)
     q = np.minimum(np.maximum(q0, lo), hi)
-    qa, q_seed, p_ta, R_ta = q, q.copy(), T_t[:, :3, 3:], T_t[:, :3, :3]
+    anchor = q.copy() if q_anchor is None else np.asarray(q_anchor, dtype=np.float64)
+    qa, p_ta, R_ta = q, T_t[:, :3, 3:], T_t[:, :3, :3]
     pos_err, cos_ori, app_err = np.empty(N), np.empty(N), np.empty(N)
     iterations = np.zeros(N, dtype=np.int64)
     active = np.arange(N)
@@ -236,10 +256,30 @@ def _solve(
     lam_o2 = config.orientation_damping**2
     radius = np.full((N, 1), config.max_step_rad)
     e2_prev, o_prev = np.full(N, np.inf), np.full(N, np.inf)
-    for _ in range(config.max_iters):
-        ev = _evaluate(chain, qa, p_ta, R_ta)
+    predicted: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    ev = _evaluate(chain, qa, p_ta, R_ta)
+    for it in range(config.max_iters + 1):
         e2 = (ev.e_p * ev.e_p).sum(axis=(1, 2))
         o = (ev.e_a * ev.e_a).sum(axis=(1, 2)) + ev.e_r[:, 0, 0] ** 2
+        done = e2 < tol_m2
+        if predicted is not None and config.orientation_weight > 0.0:
+            pred_p, pred_a, pred_r = predicted
+            done &= (np.abs(ev.e_p - pred_p).max(axis=(1, 2)) < config.tol_m) & (
+                np.maximum(np.abs(ev.e_a - pred_a).max(axis=(1, 2)), np.abs(ev.e_r - pred_r)[:, 0, 0])
+                < config.step_tol_rad
+            )
+        elif config.orientation_weight > 0.0:
+            done[:] = False
+        if it == config.max_iters:
+            done[:] = True
+        if done.any():
+            _record(ev, active[done], done, pos_err, cos_ori, app_err)
+            go = ~done
+            if not go.any():
+                break
+            active, qa, anchor, p_ta, R_ta = active[go], qa[go], anchor[go], p_ta[go], R_ta[go]
+            o_prev, e2_prev, radius, e2, o = o_prev[go], e2_prev[go], radius[go], e2[go], o[go]
+            ev = _Evaluation(*(getattr(ev, f.name)[go] for f in fields(_Evaluation)))
         # Trust region: a step that made the position (beyond noise) or the orientation worse trusted the
         # linearisation too far (near singular / weakly determined directions): halve the step radius;
         # grow it again after a step that helped. Ends period-2 cycles between two configurations.
@@ -249,7 +289,7 @@ def _solve(
         e2_prev, o_prev = e2, o
         # Sugihara's error-dependent position damping: bounded steps far from / beyond reach.
         lam_p2 = ((config.damping_m + config.error_damping * np.sqrt(e2)) ** 2)[:, None, None]
-        d = (qa - q_seed)[:, :, None]
+        d = (qa - anchor)[:, :, None]
         dq = _prioritised_step(ev, d, lam_p2, lam_o2, config)[:, :, 0]
         at_lo, at_hi = qa <= lo, qa >= hi
         pushing = (at_lo & (dq < 0.0)) | (at_hi & (dq > 0.0))
@@ -264,21 +304,25 @@ def _solve(
         biggest = np.abs(dq).max(axis=1, keepdims=True)
         dq *= np.minimum(1.0, radius / (biggest + 1e-300))
         q_new = np.minimum(np.maximum(qa + dq, lo), hi)
-        moved = np.abs(q_new - qa).max(axis=1)
-        done = (moved < config.step_tol_rad) & ((e2 < tol_m2) | no_progress | (moved < stall_rad))
-        if config.orientation_weight == 0.0:
-            done |= e2 < tol_m2
-        if done.any():
-            _record(ev, active[done], done, pos_err, cos_ori, app_err)
-            go = ~done
+        step = q_new - qa
+        moved = np.abs(step).max(axis=1)
+        settled = (moved < config.step_tol_rad) & ((e2 < tol_m2) | no_progress | (moved < stall_rad))
+        if settled.any():  # the next step would be negligible: stop here, without taking it
+            _record(ev, active[settled], settled, pos_err, cos_ori, app_err)
+            go = ~settled
             if not go.any():
-                return q, pos_err, cos_ori, app_err, iterations
-            active, q_new, q_seed, p_ta, R_ta = active[go], q_new[go], q_seed[go], p_ta[go], R_ta[go]
+                break
+            active, q_new, step, anchor, p_ta, R_ta = (
+                active[go], q_new[go], step[go], anchor[go], p_ta[go], R_ta[go])
             o_prev, e2_prev, radius = o_prev[go], e2_prev[go], radius[go]
+            ev = _Evaluation(*(getattr(ev, f.name)[go] for f in fields(_Evaluation)))
+        # What the linearisation says the errors will be after this step.
+        step = step[:, :, None]
+        turn = ev.J_o @ step
+        predicted = (ev.e_p - ev.J_p @ step, ev.e_a - turn[:, :2], ev.e_r - turn[:, 2:])
         q[active] = qa = q_new
         iterations[active] += 1
-    ev = _evaluate(chain, qa, p_ta, R_ta)
-    _record(ev, active, np.ones(len(active), dtype=bool), pos_err, cos_ori, app_err)
+        ev = _evaluate(chain, qa, p_ta, R_ta)
     return q, pos_err, cos_ori, app_err, iterations
 
 
@@ -287,16 +331,15 @@ def _record(
     app_err: np.ndarray,
 ) -> None:
     """Store the final errors of problems ``index`` (rows ``rows`` of ``ev``)."""
-    e_p = ev.e_p[rows]
+    e_p, R_rel = ev.e_p[rows], ev.R_rel[rows]
     pos_err[index] = np.sqrt((e_p * e_p).sum(axis=(1, 2)))
-    cos_ori[index] = ev.cos_orientation[rows]
-    app_err[index] = ev.approach_rad[rows]
+    cos_ori[index] = (np.trace(R_rel, axis1=1, axis2=2) - 1.0) * 0.5
+    app_err[index] = np.arccos(np.clip(R_rel[:, 2, 2], -1.0, 1.0))
 
 
-def solve_ik_batch(
-    chain: SerialChain, T_targets: np.ndarray, q_seed_rad: np.ndarray, config: IKConfig = IKConfig()
-) -> IKBatchResult:
-    """Independent targets ``T_targets`` (N, 4, 4), seeds (n,) or (N, n) → vectorised solutions."""
+def _validated(
+    chain: SerialChain, T_targets: np.ndarray, q_seed_rad: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     T_t = np.array(T_targets, dtype=np.float64)
     if T_t.ndim != 3 or T_t.shape[1:] != (4, 4):
         raise ValueError(f"T_targets must have shape (N, 4, 4), got {T_t.shape}")
@@ -310,17 +353,32 @@ def solve_ik_batch(
             f"q_seed_rad must be finite with shape ({chain.n_joints},) or (N, {chain.n_joints}), "
             f"got {seed.shape}"
         )
+    return T_t, seed
+
+
+def _run(
+    chain: SerialChain, T_t: np.ndarray, seed: np.ndarray, config: IKConfig, anchor: np.ndarray | None = None
+) -> IKBatchResult:
+    """Floor rule, solve, results (``T_t`` is modified in place by the floor rule)."""
     clamped = np.zeros(len(T_t), dtype=bool)
     if config.z_min_m is not None:
         clamped = T_t[:, 2, 3] < config.z_min_m
         T_t[clamped, 2, 3] = config.z_min_m
-    q, position_error_m, cos_orientation, approach_error_rad, iterations = _solve(chain, T_t, seed, config)
+    q, position_error_m, cos_ori, approach_error_rad, iterations = _solve(chain, T_t, seed, config, anchor)
     return IKBatchResult(
         q_rad=q, position_error_m=position_error_m,
-        orientation_error_rad=np.arccos(np.clip(cos_orientation, -1.0, 1.0)),
+        orientation_error_rad=np.arccos(np.clip(cos_ori, -1.0, 1.0)),
         approach_error_rad=approach_error_rad, reachable=position_error_m <= config.reach_tol_m,
         clamped_to_floor=clamped, iterations=iterations, solved=np.ones(len(T_t), dtype=bool),
     )
+
+
+def solve_ik_batch(
+    chain: SerialChain, T_targets: np.ndarray, q_seed_rad: np.ndarray, config: IKConfig = IKConfig()
+) -> IKBatchResult:
+    """Independent targets ``T_targets`` (N, 4, 4), seeds (n,) or (N, n) → vectorised solutions."""
+    T_t, seed = _validated(chain, T_targets, q_seed_rad)
+    return _run(chain, T_t, seed, config)
 
 
 def solve_ik(
@@ -337,15 +395,23 @@ def solve_ik_trajectory(
     chain: SerialChain, T_targets: np.ndarray, valid: np.ndarray, q_seed_rad: np.ndarray,
     config: IKConfig = IKConfig(),
 ) -> IKBatchResult:
-    """A recording: targets (T, 4, 4) with ``valid`` (T,); each frame is warm-started from the last
-    solved one (the first from ``q_seed_rad``). Frames without a target are NaN / not solved."""
-    T_targets = np.asarray(T_targets, dtype=np.float64)
+    """A recording: targets (T, 4, 4) with ``valid`` (T,), warm-started along time (the first frame from
+    ``q_seed_rad``), which keeps the elbow and roll branch. Every ``keyframe_stride``-th frame of each
+    run of valid frames is solved in order, seeded by the previous keyframe (extrapolated at constant
+    joint velocity when ``extrapolate_seed``); the frames in between are then solved together, each
+    seeded (and its posture anchored) by interpolating its two keyframes' solutions. Frames without a
+    target are NaN / not solved."""
     valid = np.asarray(valid, dtype=bool)
-    if T_targets.ndim != 3 or T_targets.shape[1:] != (4, 4) or valid.shape != T_targets.shape[:1]:
+    if valid.ndim != 1 or np.shape(T_targets)[:1] != valid.shape:
         raise ValueError(
-            f"expected targets (T, 4, 4) and valid (T,), got {T_targets.shape} and {valid.shape}"
+            f"expected targets (T, 4, 4) and valid (T,), got {np.shape(T_targets)} and {valid.shape}"
         )
-    n_frames, nan = len(T_targets), np.full(len(T_targets), np.nan)
+    frames_valid = np.flatnonzero(valid)
+    seed0 = np.asarray(q_seed_rad, dtype=np.float64)
+    T_valid, _ = _validated(chain, np.asarray(T_targets)[frames_valid], seed0)
+    T_all = np.zeros((len(valid), 4, 4))
+    T_all[frames_valid] = T_valid
+    n_frames, nan = len(valid), np.full(len(valid), np.nan)
     out = IKBatchResult(
         q_rad=np.full((n_frames, chain.n_joints), np.nan), position_error_m=nan.copy(),
         orientation_error_rad=nan.copy(), approach_error_rad=nan.copy(),
@@ -353,12 +419,39 @@ def solve_ik_trajectory(
         iterations=np.zeros(n_frames, dtype=np.int64), solved=valid.copy(),
     )
     per_frame = [f.name for f in fields(IKBatchResult) if f.name != "solved"]
-    seed = np.asarray(q_seed_rad, dtype=np.float64)
-    for t in np.flatnonzero(valid):
-        r = solve_ik_batch(chain, T_targets[t : t + 1], seed, config)
+
+    def store(frames: np.ndarray, r: IKBatchResult) -> None:
         for name in per_frame:
-            getattr(out, name)[t] = getattr(r, name)[0]
-        seed = r.q_rad[0]
+            getattr(out, name)[frames] = getattr(r, name)
+
+    previous, previous_t = seed0[None], -1
+    before, before_t = previous, -1
+    keyframes, between = [], []
+    for start, stop in _runs(valid):
+        keys = np.unique(np.r_[np.arange(start, stop, config.keyframe_stride), stop - 1])
+        for t in keys:
+            seed = previous
+            if config.extrapolate_seed and before_t >= start:  # two earlier keyframes in this run
+                seed = previous + (previous - before) * ((t - previous_t) / (previous_t - before_t))
+            r = _run(chain, T_all[t : t + 1], seed, config, anchor=previous)
+            store(np.array([t]), r)
+            before, before_t, previous, previous_t = previous, previous_t, r.q_rad, int(t)
+        keyframes.append(keys)
+        between += [np.arange(k0 + 1, k1) for k0, k1 in itertools.pairwise(keys)]
+    frames = np.concatenate(between) if between else np.zeros(0, dtype=np.int64)
+    if frames.size:
+        keys = np.concatenate(keyframes)
+        after = np.searchsorted(keys, frames)
+        t0, t1 = keys[after - 1], keys[after]
+        w = ((frames - t0) / (t1 - t0))[:, None]
+        seed = (1.0 - w) * out.q_rad[t0] + w * out.q_rad[t1]
+        store(frames, _run(chain, T_all[frames], seed, config, anchor=seed))
     unreachable = int((valid & ~out.reachable).sum())
     logger.debug("IK: %d/%d frames solved, %d unreachable", valid.sum(), n_frames, unreachable)
     return out
+
+
+def _runs(valid: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of each run of True in ``valid``."""
+    edges = np.diff(np.concatenate(([0], valid.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
