@@ -1,0 +1,282 @@
+"""Per-stage latency of the converter on this machine (median of several runs, ms per frame).
+
+Each stage runs alone over every frame of a recording (default: the rendered 10 s sample,
+640×480 at 30 fps; ``--bag`` for another) with the converter's default configuration:
+
+* bag decode: colour + depth messages → arrays on the constant-rate timeline (``iter_frames``);
+* detection: MediaPipe VIDEO mode, ``num_hands`` 2 (default) and 1; hand selection;
+* ROI depth alignment around the detected hand (default, ``refine=False``, and a full frame);
+* deprojection (window-median depth, MCP fallback, 50 % rule);
+* offline retargeting: landmark bridging + smoothing, target pose, gripper, IK (warm-started),
+  joint smoothing + limits, follower units (each timed over the whole track, divided by frames);
+* dataset writing without video (``add_frame`` / ``save_episode`` / ``finalize`` of action and state);
+* video encoding with LeRobot's streaming encoder (default AV1 and the h264 alternative).
+
+Wall time and process CPU time (all threads) are both reported: on a shared machine the CPU
+time is the steadier number. Prints a markdown table and writes ``outputs/bench/stages.json``.
+
+    .venv/bin/python benchmarks/stages.py [--repeats 3] [--bag PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from bench_common import (
+    Timing,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    sample_bag,
+    timed,
+    write_json,
+)
+from lerobot.configs.video import RGBEncoderConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.datasets.video_utils import StreamingVideoEncoder
+
+from lerobot_handshadow.convert import retarget as rt
+from lerobot_handshadow.convert.align import AlignConfig, DepthAligner
+from lerobot_handshadow.convert.bag_reader import open_recording
+from lerobot_handshadow.convert.config import ConvertConfig
+from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, dataset_features
+from lerobot_handshadow.convert.deproject import deproject_landmarks
+from lerobot_handshadow.convert.extrinsics import camera_to_base
+from lerobot_handshadow.convert.gripper import GripperEstimator
+from lerobot_handshadow.convert.hand_pose import gripper_target_from_landmarks
+from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
+from lerobot_handshadow.convert.hands.tracking import HandSelector
+from lerobot_handshadow.convert.joint_smoothing import smooth_joints
+from lerobot_handshadow.convert.observe import HandObservations, hand_roi_px
+from lerobot_handshadow.robot.ik import solve_ik_trajectory
+from lerobot_handshadow.robot.kinematics import load_chain
+from lerobot_handshadow.robot.so101 import joints_to_action
+from lerobot_handshadow.types import NUM_LANDMARKS, HandDetection, RGBDFrame
+
+logger = logging.getLogger(__name__)
+
+BUDGET_MS = 2.0
+"""Issue 8: every stage except detection and video encoding together ≤ 2 ms/frame."""
+
+
+def median_timing(runs: list[Timing], n_frames: int) -> dict[str, float]:
+    """Median over runs of the per-frame wall and CPU time (ms)."""
+    return {
+        "wall_ms": float(np.median([r.wall_s for r in runs])) * 1e3 / n_frames,
+        "cpu_ms": float(np.median([r.cpu_s for r in runs])) * 1e3 / n_frames,
+    }
+
+
+def repeat(fn: Callable[[], object], repeats: int) -> list[Timing]:
+    return [timed(fn)[1] for _ in range(repeats)]
+
+
+def load_frames(bag: Path, fps: float) -> list[RGBDFrame]:
+    with open_recording(bag) as rec:
+        return list(rec.iter_frames(fps=fps, with_depth=True, align=False))
+
+
+def detect_all(frames: list[RGBDFrame], num_hands: int) -> list[list[HandDetection]]:
+    with MediaPipeHandDetector(MediaPipeDetectorConfig(num_hands=num_hands)) as detector:
+        return [detector.detect(f.color_rgb, f.t_s) for f in frames]
+
+
+def observations(
+    frames: list[RGBDFrame], chosen: list[HandDetection | None], aligner: DepthAligner, config: ConvertConfig
+) -> HandObservations:
+    """What ``observe_hand`` returns, from already decoded frames and detections."""
+    n = len(frames)
+    uv = np.full((n, NUM_LANDMARKS, 2), np.nan)
+    p_cam = np.full((n, NUM_LANDMARKS, 3), np.nan)
+    ok = np.zeros((n, NUM_LANDMARKS), dtype=bool)
+    accepted = np.zeros(n, dtype=bool)
+    intr = aligner.color_intr
+    for k, (frame, hand) in enumerate(zip(frames, chosen, strict=True)):
+        if hand is None:
+            continue
+        uv[k] = hand.uv_px
+        roi = hand_roi_px(hand.uv_px, config.deproject.window_px, intr.width, intr.height)
+        depth_m = aligner.align(frame.depth_raw, roi_px=roi)
+        p_cam[k], ok[k], accepted[k] = deproject_landmarks(hand.uv_px, depth_m, intr, config.deproject)
+    t = np.array([f.t_s for f in frames])
+    return HandObservations(t_s=t, t_color_s=t, t_depth_s=t, uv_px=uv, detected=np.isfinite(uv[:, 0, 0]),
+                            p_cam_m=p_cam, landmark_valid=ok, hand_accepted=accepted)
+
+
+def retarget_stages(obs: HandObservations, config: ConvertConfig, fps: float, repeats: int) -> dict:
+    """Each offline retargeting stage of ``retarget.retarget`` timed on its own, in its order."""
+    chain, cam_to_base = load_chain(), camera_to_base(config.camera)
+    n = len(obs.t_s)
+    p_cam, ok, _ = rt.bridge_and_smooth_landmarks(obs, config)
+    p_base = cam_to_base.apply(p_cam)
+
+    def targets() -> tuple[np.ndarray, np.ndarray]:
+        T = np.full((n, 4, 4), np.nan)
+        valid = np.zeros(n, dtype=bool)
+        for t in range(n):
+            has_hand = bool(ok[t].any())
+            target = gripper_target_from_landmarks(p_base[t], ok[t], config.hand_pose) if has_hand else None
+            if target is not None:
+                T[t], valid[t] = target.T_base_tool, True
+        return T, valid
+
+    def gripper() -> np.ndarray:
+        estimator = GripperEstimator(config.gripper)
+        return np.array([estimator.update(p_base[t] if ok[t].any() else None, ok[t] if ok[t].any() else None)
+                         .angle_rad for t in range(n)])
+
+    T_target, valid = targets()
+    g_raw = gripper()
+    ik = solve_ik_trajectory(chain, T_target, valid, np.zeros(chain.n_joints), config.ik)
+    q6_raw = np.concatenate([ik.q_rad, g_raw[:, None]], axis=1)
+    q6_raw[~valid] = np.nan
+    q6 = smooth_joints(q6_raw, valid, fps, config.joint_smoothing)
+    q6_held, _ = rt.hold_and_trim(q6, valid, config.gaps.trim_ends)
+    stages: dict[str, Callable[[], object]] = {
+        "landmark bridging + smoothing": lambda: rt.bridge_and_smooth_landmarks(obs, config),
+        "camera → base": lambda: cam_to_base.apply(p_cam),
+        "target pose": targets,
+        "IK (5 joints, warm-started)": lambda: solve_ik_trajectory(
+            chain, T_target, valid, np.zeros(chain.n_joints), config.ik),
+        "gripper": gripper,
+        "joint smoothing + limits": lambda: smooth_joints(q6_raw, valid, fps, config.joint_smoothing),
+        "hold/trim + units": lambda: (rt.hold_and_trim(q6, valid, config.gaps.trim_ends),
+                                      joints_to_action(q6_held[:, :5], q6_held[:, 5], config.output.units)),
+    }
+    out = {name: median_timing(repeat(fn, repeats), n) for name, fn in stages.items()}
+    out["retarget() total"] = median_timing(
+        repeat(lambda: rt.retarget(obs, config, chain, cam_to_base, fps), repeats), n)
+    out["_ik_iterations_mean"] = float(np.mean(ik.iterations[valid])) if hasattr(ik, "iterations") else None
+    return out
+
+
+def dataset_writing(actions: np.ndarray, fps: int, config: ConvertConfig, repeats: int) -> dict[str, float]:
+    """``add_frame`` + ``save_episode`` + ``finalize`` of action and state only (no video)."""
+    features = {k: v for k, v in dataset_features(480, 640, config.output).items() if v["dtype"] != "video"}
+    actions = actions.astype(np.float32)
+
+    def write() -> None:
+        root = Path(tempfile.mkdtemp(prefix="handshadow-bench-")) / "ds"
+        try:
+            ds = LeRobotDataset.create("bench/write", fps=fps, features=features, root=root,
+                                       robot_type=ROBOT_TYPE, use_videos=False)
+            for a in actions:
+                ds.add_frame({"action": a, "observation.state": a, "task": config.task})
+            ds.save_episode()
+            ds.finalize()
+        finally:
+            shutil.rmtree(root.parent, ignore_errors=True)
+
+    return median_timing(repeat(write, repeats), len(actions))
+
+
+def video_encoding(frames: list[RGBDFrame], fps: int, encoder: RGBEncoderConfig, repeats: int) -> dict:
+    """LeRobot's streaming encoder (the one the converter uses) on the colour frames."""
+    key = "observation.images.egocentric"
+
+    def encode() -> None:
+        tmp = Path(tempfile.mkdtemp(prefix="handshadow-bench-"))
+        try:
+            enc = StreamingVideoEncoder(fps, rgb_encoder=encoder, queue_maxsize=len(frames) + 1)
+            enc.start_episode([key], tmp)
+            for f in frames:
+                enc.feed_frame(key, f.color_rgb)
+            enc.finish_episode()
+            enc.close()
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    return median_timing(repeat(encode, repeats), len(frames))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bag", type=Path, default=None, help="default: the rendered 10 s sample")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--detect-frames", type=int, default=150, help="frames used for the detector timing")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    bag = args.bag or sample_bag(10.0)
+    config = ConvertConfig()
+    with open_recording(bag) as rec:
+        fps = config.fps or rec.color_fps
+        aligner = rec.aligner
+        intr = rec.color_intrinsics
+    frames = load_frames(bag, fps)
+    n = len(frames)
+    results: dict[str, dict[str, float]] = {}
+    results["bag decode (colour + depth)"] = median_timing(
+        repeat(lambda: load_frames(bag, fps), args.repeats), n)
+
+    few = frames[: args.detect_frames]
+    detections = detect_all(frames, config.detector.num_hands)
+    for hands in (2, 1):
+        results[f"detection (MediaPipe, num_hands={hands})"] = median_timing(
+            repeat(lambda h=hands: detect_all(few, h), args.repeats), len(few))
+
+    def select() -> list[HandDetection | None]:
+        selector = HandSelector(config.selection)
+        return [selector.update(d, f.t_s) for d, f in zip(detections, frames, strict=True)]
+
+    results["hand selection"] = median_timing(repeat(select, args.repeats), n)
+    chosen = select()
+    seen = [(f, h) for f, h in zip(frames, chosen, strict=True) if h is not None]
+    if not seen:
+        raise SystemExit(f"{bag}: MediaPipe found no hand; cannot time alignment and deprojection")
+    rois = [hand_roi_px(h.uv_px, config.deproject.window_px, intr.width, intr.height) for _, h in seen]
+    fast = DepthAligner(aligner.depth_intr, aligner.color_intr, aligner.depth_to_color, aligner.depth_units_m,
+                        AlignConfig(refine=False))
+    for name, al, full in (("ROI depth alignment (default)", aligner, False),
+                           ("ROI depth alignment (refine=False)", fast, False),
+                           ("full-frame alignment (reference)", aligner, True)):
+        def align(al: DepthAligner = al, full: bool = full) -> list[np.ndarray]:
+            return [al.align(f.depth_raw, roi_px=None if full else roi)
+                    for (f, _), roi in zip(seen, rois, strict=True)]
+        results[name] = median_timing(repeat(align, args.repeats), len(seen))
+    depths = [aligner.align(f.depth_raw, roi_px=roi) for (f, _), roi in zip(seen, rois, strict=True)]
+    results["deprojection"] = median_timing(repeat(lambda: [
+        deproject_landmarks(h.uv_px, d, intr, config.deproject)
+        for (_, h), d in zip(seen, depths, strict=True)
+    ], args.repeats), len(seen))
+    roi_px = float(np.median([(r[2] - r[0]) * (r[3] - r[1]) for r in rois]))
+
+    obs = observations(frames, chosen, aligner, config)
+    retarget_times = retarget_stages(obs, config, fps, args.repeats)
+    ik_iterations = retarget_times.pop("_ik_iterations_mean")
+    results.update(retarget_times)
+    traj = rt.retarget(obs, config, load_chain(), camera_to_base(config.camera), fps)
+    results["dataset writing (no video)"] = dataset_writing(traj.action, int(fps), config, args.repeats)
+    for label, enc in (("video encoding AV1 (LeRobot default: libsvtav1 crf 30, g 2)", RGBEncoderConfig()),
+                       ("video encoding h264 (crf 23, g 2, preset veryfast)",
+                        RGBEncoderConfig(vcodec="h264", crf=23, preset="veryfast"))):
+        results[label] = video_encoding(frames, int(fps), enc, args.repeats)
+
+    excluded = ("detection", "video encoding", "full-frame", "refine=False", "retarget() total",
+                "hand selection")
+    budget_rows = [k for k in results if not any(x in k for x in excluded)] + ["hand selection"]
+    budget = {k: sum(results[r][k] for r in budget_rows) for k in ("wall_ms", "cpu_ms")}
+    info = machine_info()
+    rows = [[name, f"{v['wall_ms']:.3f}", f"{v['cpu_ms']:.3f}"] for name, v in results.items()]
+    rows.append([f"**sum of the budgeted stages** (target ≤ {BUDGET_MS:g} ms)",
+                 f"**{budget['wall_ms']:.3f}**", f"**{budget['cpu_ms']:.3f}**"])
+    print(machine_markdown(info))
+    print(f"\nInput: {bag.name}, {n} frames at {fps:g} fps, {intr.width}×{intr.height}; hand found in "
+          f"{len(seen)} frames; median ROI {roi_px:.0f} px²; IK iterations mean {ik_iterations}; "
+          f"median of {args.repeats} runs\n")
+    print(markdown_table(["stage", "wall ms/frame", "CPU ms/frame"], rows))
+    print("\nPaper (REFERENCE §1): 213 ms/frame total; MediaPipe 23, RGB/depth overlay 110, "
+          "PyBullet IK 80 ms/frame.")
+    path = write_json("stages", {"bag": str(bag), "frames": n, "fps": fps, "repeats": args.repeats,
+                                  "frames_with_hand": len(seen), "median_roi_px2": roi_px,
+                                  "budgeted_stages": budget_rows, "budget_sum": budget, "stages": results})
+    print(f"\nwritten {path}")
+
+
+if __name__ == "__main__":
+    main()
