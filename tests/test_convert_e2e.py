@@ -97,6 +97,7 @@ def test_features_match_a_dataset_lerobot_record_writes(converted_dataset, tmp_p
         f"--teleop.repo_id={converted_dataset.repo_id}",
         f"--teleop.root={converted_dataset.root}",
         "--teleop.lead_in_s=0",
+        "--teleop.max_step=20",  # the 15 fps source moves up to 11 units per frame
         "--dataset.repo_id=local/recorded",
         f"--dataset.root={out}",
         f"--dataset.fps={converted_dataset.fps}",

@@ -24,7 +24,6 @@ import numpy as np
 import pytest
 from lerobot.datasets import LeRobotDataset
 from lerobot.robots.so_follower import SO101Follower, SO101FollowerConfig
-from replay_helpers import make_source_dataset
 
 from lerobot_handshadow.robot.servo_profile import apply_paper_servo_profile
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, MOTORS
@@ -34,21 +33,25 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 LAUNCHER = REPO / "tests" / "launchers" / "record_mock_follower.py"
 FPS = 15
-N_FRAMES = 20
 LEAD_IN_S = 1.0
 LEAD_IN = round(LEAD_IN_S * FPS)
-EPISODE_TIME_S = 3.0
-CAP = 8.0
-"""--robot.max_relative_target (action units per frame); the source moves < 5 per frame."""
-SOURCE_ID = "local/handshadow_source"
+CAP = 12.0
+"""--robot.max_relative_target (action units per frame); the converted source moves < 9 per frame."""
 
 
 @pytest.fixture(scope="module")
-def source(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, np.ndarray]:
-    root = tmp_path_factory.mktemp("source") / "ds"
-    (actions,) = make_source_dataset(root, episode_frames=(N_FRAMES,), fps=FPS)
+def source(converted_dataset) -> tuple[Path, np.ndarray]:
+    """The converter's output (15 fps, from a ground-truth recording: see conftest.py)."""
+    assert converted_dataset.fps == FPS
+    dataset = LeRobotDataset(converted_dataset.repo_id, root=converted_dataset.root)
+    actions = np.asarray(dataset.hf_dataset.with_format("numpy")["action"], np.float64)
     assert np.abs(np.diff(actions, axis=0)).max() < CAP
-    return root, actions.astype(np.float64)
+    return converted_dataset.root, actions
+
+
+def _episode_time_s(source_actions: np.ndarray) -> float:
+    """Lead-in, the whole converted episode, and half a second of holding the last action."""
+    return LEAD_IN_S + len(source_actions) / FPS + 0.5
 
 
 def _record(
@@ -57,13 +60,14 @@ def _record(
     out: Path,
     work: Path,
     extra_env: dict[str, str],
-    episode_time_s: float = EPISODE_TIME_S,
+    episode_time_s: float,
 ) -> None:
     flags = [
         "--teleop.type=handshadow",
-        f"--teleop.repo_id={SOURCE_ID}",
+        "--teleop.repo_id=local/handshadow_gt",
         f"--teleop.root={source_root}",
         f"--teleop.lead_in_s={LEAD_IN_S}",
+        f"--teleop.max_step={CAP}",
         f"--teleop.fps={FPS}",
         "--dataset.repo_id=local/replayed",
         f"--dataset.root={out}",
@@ -107,7 +111,7 @@ def _recorded(out: Path) -> tuple[LeRobotDataset, np.ndarray, np.ndarray]:
 
 def _expected_programme(source_actions: np.ndarray, n_calls: int) -> np.ndarray:
     """What the teleoperator returns per call: first action held, the episode, then the last one held."""
-    hold_end = max(n_calls - LEAD_IN - N_FRAMES, 0)
+    hold_end = max(n_calls - LEAD_IN - len(source_actions), 0)
     return np.vstack(
         [
             np.repeat(source_actions[:1], LEAD_IN, axis=0),
@@ -140,6 +144,7 @@ def test_record_on_mocked_so101_follower_writes_the_converted_actions(
         tmp_path / "out",
         tmp_path,
         {"HANDSHADOW_BUS_LOG": str(log), "HANDSHADOW_BUS_START": json.dumps(start.tolist())},
+        _episode_time_s(source_actions),
     )
 
     entries = _bus_log(log)
@@ -148,9 +153,7 @@ def test_record_on_mocked_so101_follower_writes_the_converted_actions(
     assert dataset.meta.robot_type == "so_follower"  # what so101_follower recordings carry
     assert dataset.meta.features["action"]["names"] == list(ACTION_NAMES)
     assert len(goals) == len(actions), "one goal written per recorded frame"
-    assert len(actions) >= LEAD_IN + N_FRAMES, (
-        f"only {len(actions)} frames in {EPISODE_TIME_S} s: machine too slow"
-    )
+    assert len(actions) >= LEAD_IN + len(source_actions), f"only {len(actions)} frames: machine too slow"
 
     # Lead-in: the follower approaches the held first action at most CAP per frame and gets there.
     steps = np.abs(np.diff(np.vstack([start, goals[:LEAD_IN]]), axis=0))
@@ -214,21 +217,23 @@ def test_record_in_simulation_tracks_the_converted_actions(
         tmp_path / "out",
         tmp_path,
         {},
+        _episode_time_s(source_actions),
     )
 
     dataset, actions, states = _recorded(tmp_path / "out")
     assert dataset.meta.robot_type == "so101_sim"
     assert dataset.meta.features["observation.images.front"]["shape"] == (48, 64, 3)
-    assert len(actions) >= LEAD_IN + N_FRAMES, (
-        f"only {len(actions)} frames in {EPISODE_TIME_S} s: machine too slow"
-    )
+    assert len(actions) >= LEAD_IN + len(source_actions), f"only {len(actions)} frames: machine too slow"
     np.testing.assert_allclose(actions, _expected_programme(source_actions, len(actions)), atol=1e-4)
 
     # The lead-in brought the simulated arm from its rest pose (all zeros) to the first action...
     assert np.abs(states[0]).max() < 0.5
     assert np.abs(states[LEAD_IN] - source_actions[0]).max() < 1.0
     # ...and during playback the state read one frame later tracks each action.
-    error = states[LEAD_IN + 1 : LEAD_IN + N_FRAMES + 1] - actions[LEAD_IN : LEAD_IN + N_FRAMES]
+    error = (
+        states[LEAD_IN + 1 : LEAD_IN + len(source_actions) + 1]
+        - actions[LEAD_IN : LEAD_IN + len(source_actions)]
+    )
     rms, worst = np.sqrt(np.mean(error**2, axis=0)), np.abs(error).max(axis=0)
     print("so101_sim tracking error after 1/fps (action units: deg, gripper 0-100):")
     for name, r, w in zip(ACTION_NAMES, rms, worst, strict=True):
