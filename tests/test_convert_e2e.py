@@ -262,3 +262,50 @@ def test_interrupted_conversion_leaves_the_old_dataset(
     )
     assert not (root / "precious.txt").exists() and (root / "meta" / "info.json").exists()
     assert _leftovers(tmp_path) == []
+
+
+def test_cli_replays_landmarks_with_the_paper_config(converted_dataset, tmp_path: Path, capsys) -> None:
+    root = tmp_path / "paper"
+    args = [
+        "--bag",
+        str(converted_dataset.bag),
+        "--landmarks",
+        str(converted_dataset.landmarks),
+        "--repo-id",
+        "t/paper",
+        "--root",
+        str(root),
+        "--config",
+        str(REPO / "configs" / "paper.yaml"),
+        "--no-progress",
+    ]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert "IK pos. error mean/max (mm)" in printed and str(root) in printed
+    _, action, _ = _table(root, "t/paper")
+    assert np.isfinite(action).all() and np.abs(action).max() <= 100.0 + 1e-3
+    _, degrees, _ = _table(converted_dataset.root, converted_dataset.repo_id)
+    assert np.abs(action[:, :5]).mean() != pytest.approx(np.abs(degrees[: len(action), :5]).mean(), rel=0.05)
+
+
+def test_help_reads_well() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "lerobot_handshadow.convert", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    for flag in (
+        "--bag",
+        "--repo-id",
+        "--root",
+        "--task",
+        "--config",
+        "--fps",
+        "--push-to-hub",
+        "--overwrite",
+        "--sample",
+        "--landmarks",
+        "examples:",
+    ):
+        assert flag in out

@@ -46,6 +46,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="RealSense SDK .bag file or a folder of them; repeat for several (one episode each)",
     )
     source.add_argument(
+        "--landmarks",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="use these landmarks (replay file, JSON or npz) instead of running MediaPipe; one --bag only",
+    )
+    source.add_argument(
         "--sample",
         action="store_true",
         help="convert the built-in sample recording (generated deterministically) instead",
@@ -105,7 +112,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     if bool(args.bag) == args.sample:
         build_parser().error("give --bag PATH (one or more) or --sample")
+    if args.landmarks and (args.sample or len(args.bag) != 1):
+        build_parser().error("--landmarks goes with exactly one --bag recording")
 
+    import draccus
     from lerobot.utils.constants import HF_LEROBOT_HOME
 
     from lerobot_handshadow.convert.config import load_config
@@ -130,6 +140,11 @@ def main(argv: list[str] | None = None) -> int:
                 write_sample_recording(bags[0], SampleConfig())
             else:
                 bags = collect_bags(args.bag)
+            detector = None
+            if args.landmarks:
+                from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
+
+                detector = ReplayDetector(args.landmarks)
             result = convert_recordings(
                 bags,
                 args.repo_id,
@@ -138,11 +153,12 @@ def main(argv: list[str] | None = None) -> int:
                 overwrite=args.overwrite,
                 push_to_hub=args.push_to_hub,
                 progress=not args.no_progress,
+                detector=detector,
             )
     except KeyboardInterrupt:
         logger.error("interrupted: nothing was written")
         return 130
-    except (OSError, ValueError, RuntimeError) as err:
+    except (OSError, ValueError, RuntimeError, draccus.utils.ParsingError) as err:
         logger.error("%s", err)
         return 1
     print(format_table(result.reports))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import draccus
 
@@ -46,8 +47,8 @@ class OutputConfig:
     """Colour frames are stored as ``observation.images.<camera_key>``."""
     depth_video: bool = False
     """Also store the aligned depth as ``observation.images.<camera_key>_depth`` (LeRobot depth video)."""
-    units: ActionUnits = ActionUnits.DEGREES
-    """Follower units: LeRobot's default degrees, or the paper's [-100, 100] range mode."""
+    units: Literal["degrees", "range_m100_100"] = ActionUnits.DEGREES.value
+    """Follower units: LeRobot's default ``degrees``, or the paper's ``range_m100_100`` mode."""
     vcodec: str = "libsvtav1"
     """Video codec for LeRobot's encoder (``libsvtav1`` = LeRobot's default AV1, ``h264``, ...)."""
     streaming_encoding: bool = True

@@ -21,7 +21,7 @@ from lerobot_handshadow.convert.observe import HandObservations
 from lerobot_handshadow.convert.trajectory import Trajectory
 from lerobot_handshadow.robot.ik import solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain
-from lerobot_handshadow.robot.so101 import joints_to_action
+from lerobot_handshadow.robot.so101 import ActionUnits, joints_to_action
 from lerobot_handshadow.types import NUM_LANDMARKS, RigidTransform
 
 MIN_LANDMARK_FRACTION = 0.5
@@ -96,7 +96,7 @@ def retarget(
     q6_raw[~target_valid] = np.nan
     q6_smooth = smooth_joints(q6_raw, target_valid, fps, config.joint_smoothing)
     q6, keep = hold_and_trim(q6_smooth, target_valid, config.gaps.trim_ends)
-    action = joints_to_action(q6[:, :5], q6[:, 5], config.output.units)
+    action = joints_to_action(q6[:, :5], q6[:, 5], ActionUnits(config.output.units))
     return Trajectory(
         t_s=obs.t_s,
         t_color_s=obs.t_color_s,

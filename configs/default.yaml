@@ -1,0 +1,124 @@
+# Every converter setting with its default (python -m lerobot_handshadow.convert --config FILE).
+# A config file only needs the keys it changes; this one lists them all, as documentation.
+# Frames: camera optical frame (x right, y down, z forward); robot base = SO-101 base_link
+# (x forward, z up). Units: metres, radians, seconds, pixels unless a name says otherwise.
+# Each section is one pipeline stage's dataclass; its docstrings explain every field:
+#   camera            lerobot_handshadow/convert/extrinsics.py   CameraPoseConfig (see configs/cameras/)
+#   detector          lerobot_handshadow/convert/hands/mediapipe_detector.py
+#   selection         lerobot_handshadow/convert/hands/tracking.py (which hand, swap correction)
+#   deproject         lerobot_handshadow/convert/deproject.py
+#   landmark_smoothing / gaps   lerobot_handshadow/convert/filters.py, gaps.py (3-D, camera frame)
+#   hand_pose         lerobot_handshadow/convert/hand_pose.py (hand frame → gripper_frame_link)
+#   ik                lerobot_handshadow/robot/ik.py
+#   gripper           lerobot_handshadow/convert/gripper.py
+#   joint_smoothing   lerobot_handshadow/convert/joint_smoothing.py
+#   output            lerobot_handshadow/convert/config.py (dataset contents, units)
+camera:
+  look_at_m: null
+  matrix: null
+  position_m: null
+  preset: paper_stand
+  up:
+  - 0.0
+  - 0.0
+  - 1.0
+deproject:
+  max_depth_m: 5.0
+  mcp_fallback: true
+  min_depth_m: 0.1
+  min_valid_fraction: 0.5
+  undistort_iterations: 20
+  window_px: 5
+detector:
+  min_hand_detection_confidence: 0.5
+  min_hand_presence_confidence: 0.5
+  min_tracking_confidence: 0.5
+  mirrored: false
+  model_path: null
+  num_hands: 2
+fps: null
+gaps:
+  bridging:
+    max_gap_s: 0.3
+    method: linear
+  trim_ends: true
+gripper:
+  binary_hysteresis_rad: 0.13962634015954636
+  binary_threshold_rad: 1.0471975511965976
+  max_rad: 1.658
+  min_rad: 0.087
+  min_vector_m: 0.001
+  mode: offset
+  offset_rad: -0.175
+  phi_max_rad: 1.5707963267948966
+hand_pose:
+  min_mcp_distance_m: 0.01
+  min_sin_angle: 0.05
+  thumb_jaw: moving
+  tool_offset_m:
+  - 0.0
+  - 0.0
+  - 0.06
+ik:
+  damping_m: 0.001
+  error_damping: 0.5
+  extrapolate_seed: true
+  keyframe_stride: 8
+  max_iters: 100
+  max_step_rad: 0.3
+  orientation_damping: 0.05
+  orientation_weight: 1.0
+  posture_gain: 0.3
+  reach_tol_m: 0.001
+  step_tol_rad: 0.001
+  tol_m: 0.0001
+  z_min_m: 0.05
+joint_smoothing:
+  cutoff_hz: 4.0
+  ema_alpha: 0.5
+  limits:
+    arm_lower_rad:
+    - -1.91986
+    - -1.74533
+    - -1.69
+    - -1.65806
+    - -2.74385
+    arm_upper_rad:
+    - 1.91986
+    - 1.74533
+    - 1.69
+    - 1.65806
+    - 2.84121
+    gripper_lower_rad: -0.174533
+    gripper_upper_rad: 1.74533
+  max_velocity_rad_s:
+  - 4.0
+  - 4.0
+  - 4.0
+  - 4.0
+  - 4.0
+  - 4.0
+  method: zero_lag
+landmark_smoothing:
+  cutoff_hz: 6.0
+  ema_alpha: 0.8
+  method: zero_lag
+  one_euro_beta: 0.05
+  one_euro_d_cutoff_hz: 1.0
+  one_euro_min_cutoff_hz: 1.0
+output:
+  camera_key: egocentric
+  depth_video: false
+  streaming_encoding: true
+  units: degrees
+  vcodec: libsvtav1
+selection:
+  follow: right
+  max_jump: 1.5
+  max_lost_s: 0.5
+  swap_correction: true
+  switch_votes: 12
+  vote_window: 15
+task: Pick up the object and place it at the target location.
+urdf: null
+
