@@ -3,11 +3,20 @@
 Streaming: frames are decoded in a background thread, only per-frame landmark arrays are kept
 (≈ 1 kB/frame), so memory stays flat in recording length. Depth is aligned to the colour image
 only in a window around the detected hand, which is all the deprojection needs.
+
+With several detectors (e.g. one MediaPipe instance per CPU core) the timeline is cut into chunks
+of ``ObserveConfig.chunk_frames`` and chunk ``k`` is detected by detector ``k mod n``, in parallel;
+each chunk is preceded by its ``warmup_frames`` previous frames, detected and discarded, so that a
+VIDEO-mode tracker has re-acquired the hand at the chunk's first frame. Selection, alignment and
+deprojection stay sequential, in timeline order. At most ``n + 1`` chunks of frames are in memory.
 """
 
 from __future__ import annotations
 
 import logging
+from collections import deque
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,9 +28,34 @@ from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.prefetch import prefetch
 from lerobot_handshadow.convert.timeline import TimelineReport
-from lerobot_handshadow.types import NUM_LANDMARKS
+from lerobot_handshadow.types import NUM_LANDMARKS, HandDetection, RGBDFrame
 
 logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ObserveConfig:
+    """How pass 1 spreads hand detection over CPU cores."""
+
+    detect_workers: int = 1
+    """Detector instances the converter runs in parallel (1 = one detector, strictly sequential).
+    MediaPipe uses about one core per instance; 2 pays only on idle cores, and MediaPipe's VIDEO-mode
+    tracking state makes the landmarks differ slightly after each chunk boundary."""
+    chunk_frames: int = 60
+    """Timeline frames per chunk handed to one detector (2 s at 30 fps)."""
+    warmup_frames: int = 3
+    """Frames before a chunk that its detector sees first and whose detections are discarded."""
+    prefetch_frames: int = 8
+    """Decoded frames buffered ahead by the decoding thread."""
+
+    def __post_init__(self) -> None:
+        if self.detect_workers < 1:
+            raise ValueError(f"ObserveConfig.detect_workers must be >= 1, got {self.detect_workers}")
+        if not 0 <= self.warmup_frames < self.chunk_frames:
+            raise ValueError(
+                f"ObserveConfig needs 0 <= warmup_frames < chunk_frames, got {self.warmup_frames} and "
+                f"{self.chunk_frames}"
+            )
 
 
 @dataclass
@@ -55,25 +89,79 @@ def hand_roi_px(uv_px: np.ndarray, margin_px: int, width: int, height: int) -> t
     return max(u0, 0), max(v0, 0), min(u1, width), min(v1, height)
 
 
+def _detect_chunk(
+    detector: HandDetector, warmup: Sequence[RGBDFrame], chunk: Sequence[RGBDFrame]
+) -> list[tuple[RGBDFrame, list[HandDetection]]]:
+    for frame in warmup:
+        detector.detect(frame.color_rgb, frame.t_s)
+    return [(frame, detector.detect(frame.color_rgb, frame.t_s)) for frame in chunk]
+
+
+def detect_frames(
+    frames: Iterator[RGBDFrame], detectors: Sequence[HandDetector], config: ObserveConfig
+) -> Iterator[tuple[RGBDFrame, list[HandDetection]]]:
+    """``(frame, detections)`` in timeline order; several detectors work on interleaved chunks."""
+    if len(detectors) == 1:
+        for frame in frames:
+            yield frame, detectors[0].detect(frame.color_rgb, frame.t_s)
+        return
+    n = len(detectors)
+    workers = [ThreadPoolExecutor(1, thread_name_prefix=f"handshadow-detect{i}") for i in range(n)]
+    pending: deque[Future] = deque()
+    chunk: list[RGBDFrame] = []
+    warmup: list[RGBDFrame] = []  # the last frames of the previous chunk
+    n_chunks = 0
+    try:
+        for frame in frames:
+            chunk.append(frame)
+            if len(chunk) < config.chunk_frames:
+                continue
+            k = n_chunks % n
+            pending.append(workers[k].submit(_detect_chunk, detectors[k], warmup, chunk))
+            n_chunks += 1
+            warmup = chunk[len(chunk) - config.warmup_frames :]
+            chunk = []
+            while len(pending) >= n:
+                yield from pending.popleft().result()
+        if chunk:
+            k = n_chunks % n
+            pending.append(workers[k].submit(_detect_chunk, detectors[k], warmup, chunk))
+        while pending:
+            yield from pending.popleft().result()
+    finally:
+        for worker in workers:
+            worker.shutdown(wait=True, cancel_futures=True)
+
+
 def observe_hand(
     recording: RealSenseRecording,
-    detector: HandDetector,
+    detector: HandDetector | Sequence[HandDetector],
     selector: HandSelector,
     deproject: DeprojectConfig,
     fps: float,
     progress: bool = True,
+    config: ObserveConfig | None = None,
 ) -> HandObservations:
-    """Detect, select and deproject the followed hand in every timeline frame of ``recording``."""
+    """Detect, select and deproject the followed hand in every timeline frame of ``recording``.
+
+    ``detector``: one detector, or several independent instances of the same kind (fresh, VIDEO
+    mode) to run in parallel on interleaved chunks of the timeline.
+    """
+    config = config or ObserveConfig()
+    detectors = [detector] if isinstance(detector, HandDetector) else list(detector)
+    if not detectors:
+        raise ValueError("observe_hand needs at least one hand detector")
     intr = recording.color_intrinsics
     aligner = recording.aligner
     margin_px = deproject.window_px
     columns: dict[str, list] = {k: [] for k in ("t", "tc", "td", "uv", "det", "p", "ok", "acc")}
-    frames = prefetch(recording.iter_frames(fps=fps, with_depth=True, align=False))
+    frames = prefetch(recording.iter_frames(fps=fps, with_depth=True, align=False), config.prefetch_frames)
     total = int(recording.duration_s * fps) + 1
-    for frame in tqdm(
-        frames, total=total, desc=f"detect {recording.path.name}", unit="frame", disable=not progress
+    for frame, detections in tqdm(
+        detect_frames(frames, detectors, config), total=total, desc=f"detect {recording.path.name}",
+        unit="frame", disable=not progress
     ):
-        hand = selector.update(detector.detect(frame.color_rgb, frame.t_s), frame.t_s)
+        hand = selector.update(detections, frame.t_s)
         uv = np.full((NUM_LANDMARKS, 2), np.nan)
         p_cam = np.full((NUM_LANDMARKS, 3), np.nan)
         ok = np.zeros(NUM_LANDMARKS, dtype=bool)

@@ -31,7 +31,7 @@ from lerobot_handshadow.convert.extrinsics import camera_to_base
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
-from lerobot_handshadow.convert.observe import observe_hand
+from lerobot_handshadow.convert.observe import ObserveConfig, observe_hand
 from lerobot_handshadow.convert.prefetch import prefetch
 from lerobot_handshadow.convert.retarget import retarget
 from lerobot_handshadow.convert.trajectory import Trajectory
@@ -60,17 +60,25 @@ def retarget_recording(
     chain: SerialChain,
     detector: HandDetector | None = None,
     progress: bool = True,
+    observe: ObserveConfig | None = None,
 ) -> Trajectory:
-    """Pass 1 + offline retargeting of one recording (no dataset involved)."""
-    own_detector = detector is None
-    detector = detector or MediaPipeHandDetector(config.detector)
+    """Pass 1 + offline retargeting of one recording (no dataset involved).
+
+    Without ``detector``, ``observe.detect_workers`` MediaPipe detectors are made and run in parallel.
+    """
+    observe = observe or ObserveConfig()
+    if detector is not None:
+        detectors = [detector]
+    else:
+        detectors = [MediaPipeHandDetector(config.detector) for _ in range(observe.detect_workers)]
     try:
         obs = observe_hand(
-            recording, detector, HandSelector(config.selection), config.deproject, fps, progress
+            recording, detectors, HandSelector(config.selection), config.deproject, fps, progress, observe
         )
     finally:
-        if own_detector:
-            detector.close()
+        if detector is None:
+            for own in detectors:
+                own.close()
     if not obs.detected.any():
         raise ConversionError(f"{recording.path}: no hand was detected in any of its {len(obs.t_s)} frames")
     traj = retarget(obs, config, chain, camera_to_base(config.camera), fps)
@@ -125,6 +133,7 @@ def convert_recordings(
     push_to_hub: bool = False,
     detector: HandDetector | None = None,
     progress: bool = True,
+    observe: ObserveConfig | None = None,
 ) -> ConversionResult:
     """Convert ``bags`` (one episode each) into a LeRobotDataset at ``root``.
 
@@ -146,7 +155,9 @@ def convert_recordings(
                 f"all recordings of one dataset need the same colour resolution, got {sorted(sizes)}"
             )
         width, height = sizes.pop()
-        trajectories = [retarget_recording(r, config, fps, chain, detector, progress) for r in recordings]
+        trajectories = [
+            retarget_recording(r, config, fps, chain, detector, progress, observe) for r in recordings
+        ]
         reports = [
             quality.evaluate_episode(t, r.path.name, fps, chain)
             for t, r in zip(trajectories, recordings, strict=True)
