@@ -41,20 +41,23 @@ def dataset_features(height: int, width: int, output: OutputConfig) -> dict[str,
 
 
 def check_root(root: Path, overwrite: bool) -> None:
-    """Fail before any work if ``root`` cannot receive a dataset."""
+    """Fail before any work if ``root`` cannot receive a dataset. Creates nothing."""
+    if root.exists() and not root.is_dir():
+        raise OutputError(f"{root} exists and is not a directory")
     if root.exists() and not overwrite:
         raise OutputError(
             f"{root} already exists; pass --overwrite to replace it (it is kept untouched otherwise)"
         )
-    if root.exists() and not root.is_dir():
-        raise OutputError(f"{root} exists and is not a directory")
     parent = root.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise OutputError(f"cannot create the dataset's parent folder {parent}: {err.strerror}") from err
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"the dataset's parent folder {parent} is not writable")
+    ancestor = parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputError(
+            f"cannot create the dataset's parent folder {parent}: {ancestor} is not a directory"
+        )
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot create the dataset in {parent}: {ancestor} is not writable")
 
 
 @contextlib.contextmanager
@@ -66,6 +69,7 @@ def atomic_dataset_root(root: Path, overwrite: bool) -> Iterator[Path]:
     new dataset is complete.
     """
     check_root(root, overwrite)
+    root.parent.mkdir(parents=True, exist_ok=True)
     token = uuid.uuid4().hex[:8]
     staging = root.parent / f".{root.name}.partial-{token}"
     try:
