@@ -109,6 +109,20 @@ landmark_smoothing:
 output:
   camera_key: egocentric
   depth_video: false
+  sim_camera:
+    distance_m: 0.7
+    far_m: 5.0
+    fov_deg: 55.0
+    height: 240
+    near_m: 0.02
+    pitch_deg: -25.0
+    target_m:
+    - 0.15
+    - 0.0
+    - 0.12
+    width: 320
+    yaw_deg: 30.0
+  sim_view: false
   streaming_encoding: true
   units: degrees
   vcodec: libsvtav1
@@ -121,4 +135,3 @@ selection:
   vote_window: 15
 task: Pick up the object and place it at the target location.
 urdf: null
-

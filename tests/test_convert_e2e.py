@@ -309,3 +309,34 @@ def test_help_reads_well() -> None:
         "examples:",
     ):
         assert flag in out
+
+
+def test_depth_video_and_simulated_view(converted_dataset, tmp_path: Path) -> None:
+    from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
+
+    config = ConvertConfig()
+    config.output.depth_video = True
+    config.output.sim_view = True
+    config.output.sim_camera.width, config.output.sim_camera.height = 96, 64
+    root = tmp_path / "rich"
+    convert_recordings(
+        [converted_dataset.bag],
+        "t/rich",
+        root,
+        config,
+        detector=ReplayDetector(converted_dataset.landmarks),
+        progress=False,
+    )
+    dataset = LeRobotDataset("t/rich", root=root)
+    depth_key, sim_key = "observation.images.egocentric_depth", "observation.images.sim"
+    assert dataset.meta.features[depth_key]["info"]["is_depth_map"] is True
+    assert dataset.meta.features[sim_key]["shape"] == (64, 96, 3)
+    traj, truth = converted_dataset.trajectory, converted_dataset.truth
+    kept = np.flatnonzero(traj.keep)
+    row = len(kept) // 2
+    frame = dataset[row]
+    depth_m = frame[depth_key].numpy().squeeze() / 1000.0  # LeRobot decodes depth in millimetres
+    u, v = np.rint(truth.uv_px[kept[row], 0]).astype(int)  # the wrist
+    assert depth_m[v, u] == pytest.approx(truth.p_cam_m[kept[row], 0, 2], abs=0.01)
+    sim_first, sim_mid = dataset[0][sim_key].numpy(), frame[sim_key].numpy()
+    assert sim_first.std() > 0.01 and np.abs(sim_first - sim_mid).mean() > 0.002  # the arm moved

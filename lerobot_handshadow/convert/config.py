@@ -25,6 +25,7 @@ from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetecto
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
 from lerobot_handshadow.convert.joint_smoothing import JointSmoothingConfig
 from lerobot_handshadow.robot.ik import IKConfig
+from lerobot_handshadow.robot.sim_config import SimCameraConfig
 from lerobot_handshadow.robot.so101 import ActionUnits
 
 
@@ -49,6 +50,11 @@ class OutputConfig:
     """Also store the aligned depth as ``observation.images.<camera_key>_depth`` (LeRobot depth video)."""
     units: Literal["degrees", "range_m100_100"] = ActionUnits.DEGREES.value
     """Follower units: LeRobot's default ``degrees``, or the paper's ``range_m100_100`` mode."""
+    sim_view: bool = False
+    """Also store a rendered view of the simulated SO-101 following the actions as
+    ``observation.images.sim`` (PyBullet, ≈ 0.1 s/frame)."""
+    sim_camera: SimCameraConfig = field(default_factory=SimCameraConfig)
+    """Size and viewpoint of the simulated view."""
     vcodec: str = "libsvtav1"
     """Video codec for LeRobot's encoder (``libsvtav1`` = LeRobot's default AV1, ``h264``, ...)."""
     streaming_encoding: bool = True

@@ -22,6 +22,7 @@ from lerobot_handshadow.convert.config import ConvertConfig, dump_config
 from lerobot_handshadow.convert.dataset_writer import (
     HANDSHADOW_META,
     ROBOT_TYPE,
+    SimView,
     atomic_dataset_root,
     check_root,
     dataset_features,
@@ -103,22 +104,34 @@ def _write_episode(
     kept = np.flatnonzero(traj.keep)
     want_depth = config.output.depth_video
     frames = prefetch(recording.iter_frames(fps=fps, with_depth=want_depth, align=want_depth))
+    sim = SimView(config.output, config.urdf) if config.output.sim_view else None
     row = 0
-    for frame in tqdm(
-        frames, total=traj.n_frames, desc=f"write {recording.path.name}", unit="frame", disable=not progress
-    ):
-        if row < len(kept) and frame.index == kept[row]:
-            dataset.add_frame(
-                frame_dict(
-                    traj.action[frame.index],
-                    state[row],
-                    frame.color_rgb,
-                    frame.depth_m,
-                    config.task,
-                    config.output,
+    try:
+        for frame in tqdm(
+            frames,
+            total=traj.n_frames,
+            desc=f"write {recording.path.name}",
+            unit="frame",
+            disable=not progress,
+        ):
+            if row < len(kept) and frame.index == kept[row]:
+                k = frame.index
+                sim_rgb = sim.render(traj.q_rad[k], float(traj.gripper_rad[k])) if sim else None
+                dataset.add_frame(
+                    frame_dict(
+                        traj.action[k],
+                        state[row],
+                        frame.color_rgb,
+                        frame.depth_m,
+                        config.task,
+                        config.output,
+                        sim_rgb,
+                    )
                 )
-            )
-            row += 1
+                row += 1
+    finally:
+        if sim:
+            sim.close()
     if row != len(kept):
         raise ConversionError(f"{recording.path}: second pass gave {row} of {len(kept)} frames")
     dataset.save_episode()
