@@ -33,9 +33,9 @@ class EpisodeQuality:
     ik_orientation_error_deg_mean: float
     saturation_pct: dict[str, float]
     rms_jerk_raw: dict[str, float]
-    """rad/s³ of the per-frame IK solution (before smoothing)."""
+    """rad/s³ of the per-frame IK solution (before smoothing), over runs of frames with a target."""
     rms_jerk_smoothed: dict[str, float]
-    """rad/s³ of the written actions."""
+    """rad/s³ of the written actions over the same runs (held frames excluded, as in the paper)."""
     ee_jitter_mm: float
     """Mean frame-to-frame change of the commanded end-effector position."""
     ee_jitter_deg: float
@@ -95,7 +95,7 @@ def evaluate_episode(
         ik_orientation_error_deg_mean=stat(rot_err_deg, np.mean),
         saturation_pct=dict(zip(MOTORS, map(float, saturation), strict=True)),
         rms_jerk_raw=dict(zip(MOTORS, map(float, rms_jerk(q6_raw, target, fps)), strict=True)),
-        rms_jerk_smoothed=dict(zip(MOTORS, map(float, rms_jerk(q6, keep, fps)), strict=True)),
+        rms_jerk_smoothed=dict(zip(MOTORS, map(float, rms_jerk(q6, keep & target, fps)), strict=True)),
         ee_jitter_mm=stat(dp_mm, np.mean),
         ee_jitter_deg=stat(dR_deg, np.mean),
     )
