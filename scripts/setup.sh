@@ -15,13 +15,14 @@ is_new_enough() { "$1" -c 'import sys; sys.exit(sys.version_info < (3, 12))' 2>/
 find_python() {
   local c
   if [[ -n "${HANDSHADOW_PYTHON:-}" ]]; then echo "$HANDSHADOW_PYTHON"; return; fi
-  for c in python3.14 python3.13 python3.12 python3 python; do
+  # The oldest supported version first: it has wheels for every dependency (3.12 is the tested one).
+  for c in python3.12 python3.13 python3.14 python3 python; do
     if command -v "$c" >/dev/null && is_new_enough "$(command -v "$c")"; then command -v "$c"; return; fi
   done
   # pyenv / uv / system installs that are not on PATH
   for c in $(ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.1[2-9]*/bin/python3 \
                   "$HOME"/.local/share/uv/python/cpython-3.1[2-9]*/bin/python3 \
-                  /usr/local/bin/python3.1[2-9] /usr/bin/python3.1[2-9] 2>/dev/null | sort -rV); do
+                  /usr/local/bin/python3.1[2-9] /usr/bin/python3.1[2-9] 2>/dev/null | sort -V); do
     if is_new_enough "$c"; then echo "$c"; return; fi
   done
   echo "error: no Python >= 3.12 found (LeRobot >= 0.5 needs it); set HANDSHADOW_PYTHON" >&2

@@ -183,6 +183,7 @@ def convert_recordings(
                 root=staging,
                 robot_type=ROBOT_TYPE,
                 use_videos=True,
+                video_backend="pyav",  # decoding backend; skips LeRobot's noisy torchcodec probe
                 rgb_encoder=RGBEncoderConfig(vcodec=config.output.vcodec),
                 streaming_encoding=config.output.streaming_encoding,
             )
