@@ -237,8 +237,7 @@ def test_interrupted_conversion_leaves_the_old_dataset(
     def interrupt(self, *args, **kwargs) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(LeRobotDataset, "save_episode", interrupt)
-    with pytest.raises(KeyboardInterrupt):
+    def convert() -> None:
         convert_recordings(
             [converted_dataset.bag],
             "t/x",
@@ -248,18 +247,14 @@ def test_interrupted_conversion_leaves_the_old_dataset(
             detector=ReplayDetector(converted_dataset.landmarks),
             progress=False,
         )
+
+    monkeypatch.setattr(LeRobotDataset, "save_episode", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        convert()
     assert sorted(p.name for p in root.iterdir()) == ["precious.txt"]
     assert _leftovers(tmp_path) == []
     monkeypatch.undo()
-    convert_recordings(
-        [converted_dataset.bag],
-        "t/x",
-        root,
-        ConvertConfig(),
-        overwrite=True,
-        detector=ReplayDetector(converted_dataset.landmarks),
-        progress=False,
-    )
+    convert()
     assert not (root / "precious.txt").exists() and (root / "meta" / "info.json").exists()
     assert _leftovers(tmp_path) == []
 
