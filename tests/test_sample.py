@@ -28,8 +28,8 @@ from lerobot_handshadow.robot.kinematics import load_chain
 SHORT = SampleConfig(duration_s=2.0)
 """The whole scripted motion, 2.5× faster than the default 5 s: 61 frames."""
 DETECTION_RATE_BOUND = 0.85
-"""Measured on this 2 s sample: see the module report; the 5 s default sample is higher."""
-MEDIAN_ERROR_BOUND_PX = 20.0
+"""Measured 0.97 on this 2 s sample (0.99 on the default 5 s one), median error 9 px."""
+MEDIAN_ERROR_BOUND_PX = 15.0
 ALL_VALID = np.ones(21, dtype=bool)
 
 

@@ -58,17 +58,18 @@ OPEN_RAD = 1.0
 GRASP_RAD = 0.4
 """Gripper angle while holding the block: the hand's thumb and index pads ≈ 30 mm apart."""
 DEFAULT_WAYPOINTS: tuple[Waypoint, ...] = (
-    # tool point (gripper_frame_link) in the base frame, approach pitched ≈ 20° down, wrist rolled
-    # -1.5 rad: the hand is seen from its thumb side, the view MediaPipe recognises best here.
-    Waypoint(0.00, (-0.497, -0.80, 0.86, 0.28, -1.5), OPEN_RAD),  # start (0.26, 0.13, 0.16) m, open
-    Waypoint(0.16, (-0.332, -0.54, 0.74, 0.16, -1.5), OPEN_RAD),  # above the block (0.30, 0.10, 0.15)
-    Waypoint(0.28, (-0.332, -0.12, 1.06, -0.60, -1.5), OPEN_RAD),  # down at it (0.30, 0.10, 0.07)
-    Waypoint(0.37, (-0.332, -0.12, 1.06, -0.60, -1.5), GRASP_RAD),  # pinch closed
-    Waypoint(0.50, (-0.332, -0.54, 0.74, 0.16, -1.5), GRASP_RAD),  # lifted
-    Waypoint(0.65, (-0.688, -0.32, 0.56, 0.12, -1.5), GRASP_RAD),  # moved (0.27, 0.20, 0.15)
-    Waypoint(0.76, (-0.688, 0.04, 0.86, -0.56, -1.5), GRASP_RAD),  # lowered (0.27, 0.20, 0.07)
-    Waypoint(0.85, (-0.688, 0.04, 0.86, -0.56, -1.5), OPEN_RAD),  # released
-    Waypoint(1.00, (-0.497, -0.80, 0.86, 0.28, -1.5), OPEN_RAD),  # retracted to the start
+    # Tool point (gripper_frame_link) in the base frame; approach pitched ≈ 20° down; wrist rolled
+    # -2.6 rad, so the stand camera sees the back of the hand with thumb and index unoccluded
+    # (the view MediaPipe tracks best here, and whose depth reaches the thumb and index).
+    Waypoint(0.00, (-0.462, -0.46, 1.04, -0.24, -2.6), OPEN_RAD),  # start (0.28, 0.13, 0.11) m, open
+    Waypoint(0.16, (-0.332, -0.48, 0.90, -0.08, -2.6), OPEN_RAD),  # above the block (0.30, 0.10, 0.13)
+    Waypoint(0.28, (-0.332, -0.12, 1.06, -0.60, -2.6), OPEN_RAD),  # down at it (0.30, 0.10, 0.08)
+    Waypoint(0.37, (-0.332, -0.12, 1.06, -0.60, -2.6), GRASP_RAD),  # pinch closed
+    Waypoint(0.50, (-0.332, -0.48, 0.90, -0.08, -2.6), GRASP_RAD),  # lifted
+    Waypoint(0.65, (-0.688, -0.28, 0.68, -0.04, -2.6), GRASP_RAD),  # moved (0.27, 0.20, 0.14)
+    Waypoint(0.76, (-0.688, 0.04, 0.86, -0.56, -2.6), GRASP_RAD),  # lowered (0.27, 0.20, 0.08)
+    Waypoint(0.85, (-0.688, 0.04, 0.86, -0.56, -2.6), OPEN_RAD),  # released
+    Waypoint(1.00, (-0.462, -0.46, 1.04, -0.24, -2.6), OPEN_RAD),  # retracted to the start
 )
 """Pick at the 3rd–4th waypoints, place at the 7th–8th (tool heights equal, block on the table)."""
 
@@ -331,6 +332,20 @@ def render_sample_frames(config: SampleConfig, truth: SampleTruth) -> Iterator[R
         yield renderer.render(truth.p_cam_m[i], boxes, frame_index=i, forearm_dir_cam=forearm_cam[i])
 
 
+def sample_bag_writer(path: str | Path, config: SampleConfig) -> RealSenseBagWriter:
+    """An SDK-layout bag writer for ``config``'s camera: depth rendered in the colour grid."""
+    intr = config.intrinsics
+    return RealSenseBagWriter(
+        path,
+        intr,
+        intr,
+        RigidTransform.identity(),
+        config.depth_units_m,
+        color_fps=config.fps,
+        depth_fps=config.fps,
+    )
+
+
 def write_sample_recording(
     path: str | Path, config: SampleConfig = SampleConfig(), overwrite: bool = False
 ) -> SampleTruth:
@@ -341,17 +356,8 @@ def write_sample_recording(
             raise FileExistsError(f"{path} exists; pass overwrite=True (or another path) to write the sample")
         path.unlink()
     path.parent.mkdir(parents=True, exist_ok=True)
-    intr = config.intrinsics
     truth = sample_truth(config)
-    with RealSenseBagWriter(
-        path,
-        intr,
-        intr,
-        RigidTransform.identity(),
-        config.depth_units_m,
-        color_fps=config.fps,
-        depth_fps=config.fps,
-    ) as writer:
+    with sample_bag_writer(path, config) as writer:
         for t, frame in zip(truth.t_s, render_sample_frames(config, truth), strict=True):
             depth_u16 = np.clip(np.rint(frame.depth_m / config.depth_units_m), 0, np.iinfo(np.uint16).max)
             writer.add_depth(float(t), depth_u16.astype(np.uint16))
