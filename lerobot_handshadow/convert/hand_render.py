@@ -15,12 +15,14 @@ Geometry (all analytic, no meshes):
 * optional boxes (an object to pick) and a static background of textured planes (a table, a
   wall), ray-cast once per renderer and reused.
 
-Hot path: primitives are culled per tile by their projected bounds (camera rays: image tiles;
-shadow rays: cells of a plane ⟂ the light), then every (ray, primitive) pair left is
-intersected in one vectorised pass. Shading in linear RGB: albedo (dorsal skin darker than
-palmar skin, joint creases, fingernails) × (ambient with grazing-angle darkening + wrapped
-Lambert with soft cast shadows), a red "subsurface" tint at the terminator and a soft
-highlight; then sRGB, a slight blur and seeded sensor noise (colour only: depth stays exact).
+Hot path: primitives are culled by their projected footprints (camera rays: 2-D capsules per
+image tile, then per pixel; shadow rays, cast from every other pixel: cells of a plane ⟂ the
+light), then every (ray, primitive) pair left is intersected in one vectorised pass.
+
+Shading in linear RGB: albedo (dorsal skin darker than palmar skin, joint creases, fingernails)
+× (ambient with grazing-angle darkening + wrapped Lambert with soft cast shadows), a red
+"subsurface" tint at the terminator and a soft highlight; then sRGB, a slight blur and seeded
+sensor noise (colour only: depth stays exact).
 """
 
 from __future__ import annotations
@@ -132,7 +134,10 @@ class HandLookConfig:
     nail_from_fraction: float = 0.3
     """…and it lies beyond this fraction of the phalanx, from the DIP (IP) joint;"""
     nail_edge_fraction: float = 0.88
-    """beyond this fraction the nail is its pale free edge."""
+    """beyond this fraction the nail is its pale free edge (blended over ``nail_edge_blend``)."""
+    nail_edge_blend: float = 0.04
+    dorsal_blend_cos: float = 0.3
+    """Palmar and dorsal skin blend where the normal · dorsal direction is within ± this."""
 
 
 @dataclass(frozen=True)
@@ -432,17 +437,6 @@ def _round_cone_t(
     return np.where(body, t_body, t_caps)
 
 
-def ray_round_cone(
-    rd: np.ndarray, a: np.ndarray, b: np.ndarray, ra: np.ndarray, rb: np.ndarray
-) -> np.ndarray:
-    """Distance along unit rays from the origin to round cones (hull of spheres (a, ra),
-    (b, rb)); inf = miss."""
-    ba = b - a
-    return _round_cone_t(
-        _dot(ba, ba), -_dot(ba, a), _dot(ba, rd), -_dot(rd, a), _dot(a, a), -_dot(b, rd), _dot(b, b), ra, rb
-    )
-
-
 def round_cone_normal(
     p_m: np.ndarray, a: np.ndarray, b: np.ndarray, ra: np.ndarray, rb: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -694,6 +688,12 @@ class HandRenderer:
             (2 * intrinsics.height, intrinsics.width, 3), dtype=np.float32
         )
         self._render_background()
+        logger.debug(
+            "hand renderer %dx%d, %d background plane(s)",
+            intrinsics.width,
+            intrinsics.height,
+            len(scene.planes),
+        )
 
     # -- background --------------------------------------------------------------------
     def _render_background(self) -> None:
@@ -928,7 +928,7 @@ class HandRenderer:
             normal[sel], dorsal_cos[sel], material[sel] = n, _dot(n, hand.ellipsoid_axes[k, 2]), MATERIAL_SKIN
         # Skin: palmar colour blending into the darker dorsal colour around the hand's sides,
         # darker in the joint creases (deeper on the palm side).
-        w_dorsal = np.clip(0.5 + dorsal_cos / 0.6, 0.0, 1.0)
+        w_dorsal = np.clip(0.5 + 0.5 * dorsal_cos / look.dorsal_blend_cos, 0.0, 1.0)
         skin = (1.0 - w_dorsal)[:, None] * _srgb_to_linear(look.palmar_skin_srgb) + w_dorsal[
             :, None
         ] * _srgb_to_linear(look.dorsal_skin_srgb)
@@ -936,7 +936,7 @@ class HandRenderer:
         skin *= (1.0 - crease * ((1.0 - w_dorsal) * palmar_depth + w_dorsal * dorsal_depth))[:, None]
         is_skin, is_nail = material == MATERIAL_SKIN, material == MATERIAL_NAIL
         albedo = np.where(is_skin[:, None], skin, 0.0)
-        edge = np.clip((frac_all - look.nail_edge_fraction) / 0.04, 0.0, 1.0)[:, None]
+        edge = np.clip((frac_all - look.nail_edge_fraction) / look.nail_edge_blend, 0.0, 1.0)[:, None]
         nail_colour = (1.0 - edge) * _srgb_to_linear(look.nail_srgb) + edge * _srgb_to_linear(
             look.nail_edge_srgb
         )

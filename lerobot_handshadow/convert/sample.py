@@ -235,7 +235,7 @@ def sample_scene(config: SampleConfig, T_cam_base: RigidTransform) -> SceneConfi
 def forearm_directions(p_base_m: np.ndarray, scene: SampleSceneConfig, forearm_length_m: float) -> np.ndarray:
     """(T, 3) unit wrist → elbow directions (base frame) for landmarks (T, 21, 3): a fixed heading
     in the table plane, sloping so that the elbow is ``elbow_height_m`` above the table."""
-    dz = np.clip((scene.elbow_height_m - p_base_m[:, 0, 2]) / forearm_length_m, -0.95, 0.95)
+    dz = np.clip((scene.elbow_height_m - p_base_m[:, 0, 2]) / forearm_length_m, -1.0, 1.0)
     heading = np.radians(scene.forearm_heading_deg)
     horizontal = np.sqrt(1.0 - dz * dz)
     return np.stack([horizontal * np.cos(heading), horizontal * np.sin(heading), dz], axis=1)
