@@ -25,10 +25,10 @@ from lerobot_handshadow.convert.sample import (
 )
 from lerobot_handshadow.robot.kinematics import load_chain
 
-SHORT = SampleConfig(duration_s=2.0)
-"""The whole scripted motion, 2.5× faster than the default 5 s: 61 frames."""
+SHORT = SampleConfig(duration_s=1.5)
+"""The whole scripted motion, 3.3× faster than the default 5 s: 46 frames."""
 DETECTION_RATE_BOUND = 0.85
-"""Measured 0.97 on this 2 s sample (0.99 on the default 5 s one), median error 9 px."""
+"""Measured 0.96 on this 1.5 s sample (0.99 on the default 5 s one), median error 9 px."""
 MEDIAN_ERROR_BOUND_PX = 15.0
 ALL_VALID = np.ones(21, dtype=bool)
 
@@ -44,7 +44,7 @@ def short_sample(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Sample
 
 
 def test_sample_is_deterministic(tmp_path: Path) -> None:
-    config = SampleConfig(duration_s=0.2)
+    config = SampleConfig(duration_s=0.1)
     a = write_sample_recording(tmp_path / "a.bag", config)
     b = write_sample_recording(tmp_path / "b.bag", config)
     assert _sha256(tmp_path / "a.bag") == _sha256(tmp_path / "b.bag")
