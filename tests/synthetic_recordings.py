@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.hands.replay_detector import save_detections
-from lerobot_handshadow.convert.sample import SampleConfig, SampleTruth, sample_truth
-from lerobot_handshadow.types import HandDetection, RigidTransform
+from lerobot_handshadow.convert.sample import SampleConfig, SampleTruth, sample_bag_writer, sample_truth
+from lerobot_handshadow.types import HandDetection
 
 DISC_RADIUS_PX = 4.0
 """Radius of each landmark's depth disc (a finger is ~8 px wide at 0.5 m for a D435 at 640×480)."""
@@ -67,15 +66,7 @@ def write_ground_truth_recording(
     backdrop = np.full((intr.height, intr.width, 3), 120, dtype=np.uint8)
     backdrop[..., 0] = np.linspace(60, 200, intr.width, dtype=np.uint8)[None]
     detections: list[list[HandDetection]] = []
-    with RealSenseBagWriter(
-        bag,
-        intr,
-        intr,
-        RigidTransform.identity(),
-        config.depth_units_m,
-        color_fps=config.fps,
-        depth_fps=config.fps,
-    ) as writer:
+    with sample_bag_writer(bag, config) as writer:
         for k, t_s in enumerate(truth.t_s):
             depth = hand_depth_m(table, truth.uv_px[k], truth.p_cam_m[k, :, 2], DISC_RADIUS_PX)
             writer.add_depth(float(t_s), np.rint(depth / config.depth_units_m).astype(np.uint16))

@@ -68,7 +68,7 @@ def _write_episode(root: Path, q_rad: np.ndarray, gripper_rad: np.ndarray, n_tri
         t_s=np.arange(len(keep)) / FPS,
         uv_px=uv_px,
         p_base_m=p_base_m,
-        target_T_base=target,
+        target_pose_base=target,
         target_valid=valid,
         keep=keep,
     )
@@ -100,7 +100,7 @@ def test_dataset_source_aligns_overlays_with_kept_frames(moving: tuple[Path, np.
     frames = list(source)
     assert source.n_frames == len(frames) == N_FRAMES and source.fps == FPS
     np.testing.assert_allclose(np.array([f.uv_px for f in frames]), uv_px[2:-2])
-    assert frames[5].target_T_base is None and frames[6].target_T_base is not None
+    assert frames[5].target_pose_base is None and frames[6].target_pose_base is not None
     assert frames[0].color_rgb.shape == (H, W, 3) and frames[0].depth_m is None
     q0 = smooth_trajectory(N_FRAMES, FPS)[0][0]
     np.testing.assert_allclose(frames[0].q_rad, q0, atol=1e-5)  # float32 degrees in the dataset
@@ -142,12 +142,12 @@ def test_hand_panel_draws_landmarks_target_axes_and_gripper(moving: tuple[Path, 
     frame = next(iter(DatasetSource(REPO_ID, moving[0], 0)))
     blank = np.zeros((H, W, 3), dtype=np.uint8)
     config = PanelConfig(height_px=H, landmark_radius_px=2, line_thickness_px=1)
-    drawn = draw_hand_panel(blank, frame.uv_px, frame.target_T_base, CAMERA, 0.5, config).astype(int)
+    drawn = draw_hand_panel(blank, frame.uv_px, frame.target_pose_base, CAMERA, 0.5, config).astype(int)
     u, v = np.round(frame.uv_px[3]).astype(int)
     assert drawn[v, u, 0] > 200 and drawn[v, u, 1] < 120  # a red landmark dot
-    origin = CAMERA.project(frame.target_T_base[:3, 3][None])[0]
+    origin = CAMERA.project(frame.target_pose_base[:3, 3][None])[0]
     x_tip = CAMERA.project(
-        (frame.target_T_base[:3, 3] + 0.6 * config.axis_length_m * frame.target_T_base[:3, 0])[None]
+        (frame.target_pose_base[:3, 3] + 0.6 * config.axis_length_m * frame.target_pose_base[:3, 0])[None]
     )[0]
     mid = np.round(0.5 * (origin + x_tip)).astype(int)
     patch = drawn[mid[1] - 1 : mid[1] + 2, mid[0] - 1 : mid[0] + 2]
