@@ -37,13 +37,11 @@ def test_actions_match_the_ground_truth_trajectory(converted_dataset) -> None:
     traj, truth = converted_dataset.trajectory, converted_dataset.truth
     _, action, state = _table(converted_dataset.root, converted_dataset.repo_id)
     expected = joints_to_action(truth.q_rad, truth.gripper_rad)[traj.keep]
-    assert traj.keep.mean() > 0.6  # the scripted hand leaves the image at the rest pose
+    assert traj.keep.mean() > 0.95  # the scripted hand stays in view
     error = np.abs(action - expected)
-    assert np.all(np.median(error[:, :5], axis=0) < 1.0), np.median(error, axis=0)  # degrees
+    assert np.all(np.median(error[:, :5], axis=0) < 0.5), np.median(error, axis=0)  # degrees
     assert np.median(error[:, 5]) < 2.0  # gripper units (0-100)
-    assert np.all(error[:, :5].max(axis=0) < 12.0), error.max(
-        axis=0
-    )  # occluded landmarks take the occluder's depth
+    assert np.all(error[:, :5].max(axis=0) < 3.0), error.max(axis=0)
     # observation.state is the previous action (what a replaying follower stands at)
     np.testing.assert_allclose(state[1:], action[:-1], atol=1e-4)
     np.testing.assert_allclose(state[0], action[0], atol=1e-4)
