@@ -35,7 +35,7 @@ detector:
   min_tracking_confidence: 0.5
   mirrored: false
   model_path: null
-  num_hands: 2
+  num_hands: 1
 fps: null
 gaps:
   bridging:

@@ -17,7 +17,8 @@ from lerobot_handshadow.convert.__main__ import main
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.pipeline import convert_recordings
-from lerobot_handshadow.robot.so101 import ACTION_NAMES, action_limits, joints_to_action
+from lerobot_handshadow.convert.trajectory import Trajectory
+from lerobot_handshadow.robot.so101 import ACTION_NAMES, ActionUnits, action_limits, joints_to_action
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 REPO = Path(__file__).resolve().parents[1]
@@ -277,8 +278,10 @@ def test_cli_replays_landmarks_with_the_paper_config(converted_dataset, tmp_path
     assert "IK pos. error mean/max (mm)" in printed and str(root) in printed
     _, action, _ = _table(root, "t/paper")
     assert np.isfinite(action).all() and np.abs(action).max() <= 100.0 + 1e-3
-    _, degrees, _ = _table(converted_dataset.root, converted_dataset.repo_id)
-    assert np.abs(action[:, :5]).mean() != pytest.approx(np.abs(degrees[: len(action), :5]).mean(), rel=0.05)
+    traj = Trajectory.load(root / "meta" / "handshadow" / "episode_000000.npz")
+    expected = joints_to_action(traj.q_rad, traj.gripper_rad, ActionUnits.RANGE_M100_100)[traj.keep]
+    np.testing.assert_allclose(action, expected, atol=1e-3)  # the paper's [-100, 100] units
+    assert "units: range_m100_100" in (root / "meta" / "handshadow" / "config.yaml").read_text()
 
 
 def test_help_reads_well() -> None:

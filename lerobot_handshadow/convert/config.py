@@ -71,7 +71,9 @@ class ConvertConfig:
     urdf: str | None = None
     """SO-101 URDF for kinematics (your calibrated one); default: the built-in official geometry."""
     camera: CameraPoseConfig = field(default_factory=CameraPoseConfig)
-    detector: MediaPipeDetectorConfig = field(default_factory=MediaPipeDetectorConfig)
+    detector: MediaPipeDetectorConfig = field(default_factory=lambda: MediaPipeDetectorConfig(num_hands=1))
+    """One hand: MediaPipe then only tracks (≈ 15 ms/frame instead of ≈ 40 with a palm search every frame).
+    Set ``num_hands: 2`` when both hands are in view and ``selection.follow`` must pick one by label."""
     selection: HandSelectionConfig = field(default_factory=HandSelectionConfig)
     deproject: DeprojectConfig = field(default_factory=DeprojectConfig)
     landmark_smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
