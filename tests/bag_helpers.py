@@ -80,3 +80,15 @@ def copy_bag(src: Path, dst: Path, topic_map: Callable[[str], str | None]) -> Pa
             if conn.id in out:
                 writer.write(out[conn.id], t_ns, raw)
     return dst
+
+
+def corrupt_record(good: Path, dst: Path, topic_suffix: str = "Color_0/image/data", index: int = 10) -> Path:
+    """A copy of ``good`` whose ``index``-th message on ``topic_suffix`` has 16 bytes overwritten."""
+    with Reader(good) as reader:
+        conn = next(c for c in reader.connections if c.topic.endswith(topic_suffix))
+        entry = reader.indexes[conn.id][index]
+        offset = reader.chunks[entry.chunk_pos].datapos + entry.offset
+    data = bytearray(good.read_bytes())
+    data[offset : offset + 16] = b"\xff" * 16
+    dst.write_bytes(bytes(data))
+    return dst

@@ -7,8 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from bag_helpers import BASELINE, SMALL_COLOR, SMALL_DEPTH, copy_bag, write_recording
-from rosbags.rosbag1 import Reader, Writer
+from bag_helpers import BASELINE, SMALL_COLOR, SMALL_DEPTH, copy_bag, corrupt_record, write_recording
+from rosbags.rosbag1 import Writer
 
 from lerobot_handshadow.convert.bag_reader import RecordingError, open_recording
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
@@ -73,14 +73,7 @@ def test_recording_that_was_never_closed(tmp_path: Path) -> None:
 
 
 def test_corrupt_record_inside_the_data(good_bag: Path, tmp_path: Path) -> None:
-    with Reader(good_bag) as reader:
-        conn = next(c for c in reader.connections if c.topic.endswith("Color_0/image/data"))
-        entry = reader.indexes[conn.id][10]
-        offset = reader.chunks[entry.chunk_pos].datapos + entry.offset
-    data = bytearray(good_bag.read_bytes())
-    data[offset : offset + 16] = b"\xff" * 16
-    path = tmp_path / "corrupt.bag"
-    path.write_bytes(bytes(data))
+    path = corrupt_record(good_bag, tmp_path / "corrupt.bag")
     _raises(path, "corrupt data while reading /device_0/sensor_1/Color_0/image/data")
 
 

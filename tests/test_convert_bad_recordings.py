@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bag_helpers import BASELINE, SMALL_COLOR, SMALL_DEPTH, copy_bag, write_recording
-from rosbags.rosbag1 import Reader, Writer
+from bag_helpers import BASELINE, SMALL_COLOR, SMALL_DEPTH, copy_bag, corrupt_record, write_recording
+from rosbags.rosbag1 import Writer
 
 from lerobot_handshadow.convert.__main__ import main
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
@@ -39,15 +39,7 @@ def _never_closed(tmp: Path) -> Path:
 
 
 def _corrupt(tmp: Path) -> Path:
-    good = _good(tmp)
-    with Reader(good) as reader:
-        conn = next(c for c in reader.connections if c.topic.endswith("Color_0/image/data"))
-        entry = reader.indexes[conn.id][10]
-        offset = reader.chunks[entry.chunk_pos].datapos + entry.offset
-    data = bytearray(good.read_bytes())
-    data[offset : offset + 16] = b"\xff" * 16
-    (tmp / "corrupt.bag").write_bytes(bytes(data))
-    return tmp / "corrupt.bag"
+    return corrupt_record(_good(tmp), tmp / "corrupt.bag")
 
 
 def _without(fragment: str, name: str) -> Callable[[Path], Path]:
