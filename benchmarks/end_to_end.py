@@ -71,12 +71,11 @@ def run_child(args: list[str]) -> dict[str, float]:
 def child(bag: str, root: str, config_yaml: str, workers: str) -> None:
     """One conversion, as the CLI does it (``--child``); ``config_yaml`` "" = defaults."""
     from lerobot_handshadow.convert.config import load_config
-    from lerobot_handshadow.convert.observe import ObserveConfig
     from lerobot_handshadow.convert.pipeline import convert_recordings
 
     config = load_config(config_yaml or None)
-    convert_recordings([Path(bag)], "bench/e2e", Path(root), config, overwrite=True, progress=False,
-                       observe=ObserveConfig(detect_workers=int(workers)))
+    config.observe.detect_workers = int(workers)
+    convert_recordings([Path(bag)], "bench/e2e", Path(root), config, overwrite=True, progress=False)
 
 
 def video_frames_in(root: Path) -> tuple[int, int]:

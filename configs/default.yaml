@@ -6,6 +6,7 @@
 #   camera            lerobot_handshadow/convert/extrinsics.py   CameraPoseConfig (see configs/cameras/)
 #   detector          lerobot_handshadow/convert/hands/mediapipe_detector.py
 #   selection         lerobot_handshadow/convert/hands/tracking.py (which hand, swap correction)
+#   observe           lerobot_handshadow/convert/observe.py (parallel detectors)
 #   deproject         lerobot_handshadow/convert/deproject.py
 #   landmark_smoothing / gaps   lerobot_handshadow/convert/filters.py, gaps.py (3-D, camera frame)
 #   hand_pose         lerobot_handshadow/convert/hand_pose.py (hand frame → gripper_frame_link)
@@ -106,6 +107,11 @@ landmark_smoothing:
   one_euro_beta: 0.05
   one_euro_d_cutoff_hz: 1.0
   one_euro_min_cutoff_hz: 1.0
+observe:
+  chunk_frames: 60
+  detect_workers: 1
+  prefetch_frames: 8
+  warmup_frames: 3
 output:
   camera_key: egocentric
   depth_video: false

@@ -24,6 +24,7 @@ from lerobot_handshadow.convert.hand_pose import HandPoseConfig
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
 from lerobot_handshadow.convert.joint_smoothing import JointSmoothingConfig
+from lerobot_handshadow.convert.observe import ObserveConfig
 from lerobot_handshadow.robot.ik import IKConfig
 from lerobot_handshadow.robot.sim_config import SimCameraConfig
 from lerobot_handshadow.robot.so101 import ActionUnits
@@ -75,6 +76,8 @@ class ConvertConfig:
     """One hand: MediaPipe then only tracks (≈ 15 ms/frame instead of ≈ 40 with a palm search every frame).
     Set ``num_hands: 2`` when both hands are in view and ``selection.follow`` must pick one by label."""
     selection: HandSelectionConfig = field(default_factory=HandSelectionConfig)
+    observe: ObserveConfig = field(default_factory=ObserveConfig)
+    """How pass 1 uses the CPU cores (parallel detectors, prefetch)."""
     deproject: DeprojectConfig = field(default_factory=DeprojectConfig)
     landmark_smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     gaps: GapPolicyConfig = field(default_factory=GapPolicyConfig)

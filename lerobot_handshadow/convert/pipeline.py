@@ -32,7 +32,7 @@ from lerobot_handshadow.convert.extrinsics import camera_to_base
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
-from lerobot_handshadow.convert.observe import ObserveConfig, observe_hand
+from lerobot_handshadow.convert.observe import observe_hand
 from lerobot_handshadow.convert.prefetch import prefetch
 from lerobot_handshadow.convert.retarget import retarget
 from lerobot_handshadow.convert.trajectory import Trajectory
@@ -61,13 +61,12 @@ def retarget_recording(
     chain: SerialChain,
     detector: HandDetector | None = None,
     progress: bool = True,
-    observe: ObserveConfig | None = None,
 ) -> Trajectory:
     """Pass 1 + offline retargeting of one recording (no dataset involved).
 
-    Without ``detector``, ``observe.detect_workers`` MediaPipe detectors are made and run in parallel.
+    Without ``detector``, ``config.observe.detect_workers`` MediaPipe detectors run in parallel.
     """
-    observe = observe or ObserveConfig()
+    observe = config.observe
     if detector is not None:
         detectors = [detector]
     else:
@@ -146,7 +145,6 @@ def convert_recordings(
     push_to_hub: bool = False,
     detector: HandDetector | None = None,
     progress: bool = True,
-    observe: ObserveConfig | None = None,
 ) -> ConversionResult:
     """Convert ``bags`` (one episode each) into a LeRobotDataset at ``root``.
 
@@ -168,9 +166,7 @@ def convert_recordings(
                 f"all recordings of one dataset need the same colour resolution, got {sorted(sizes)}"
             )
         width, height = sizes.pop()
-        trajectories = [
-            retarget_recording(r, config, fps, chain, detector, progress, observe) for r in recordings
-        ]
+        trajectories = [retarget_recording(r, config, fps, chain, detector, progress) for r in recordings]
         reports = [
             quality.evaluate_episode(t, r.path.name, fps, chain)
             for t, r in zip(trajectories, recordings, strict=True)
