@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_handshadow.convert.__main__ import main
+from lerobot_handshadow.convert.__main__ import collect_bags, main
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.pipeline import convert_recordings
@@ -282,6 +282,41 @@ def test_cli_replays_landmarks_with_the_paper_config(converted_dataset, tmp_path
     expected = joints_to_action(traj.q_rad, traj.gripper_rad, ActionUnits.RANGE_M100_100)[traj.keep]
     np.testing.assert_allclose(action, expected, atol=1e-3)  # the paper's [-100, 100] units
     assert "units: range_m100_100" in (root / "meta" / "handshadow" / "config.yaml").read_text()
+
+
+def test_a_folder_of_recordings_gives_one_episode_each(converted_dataset, tmp_path: Path) -> None:
+    from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
+
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    for name in ("a.bag", "b.bag"):
+        (folder / name).symlink_to(converted_dataset.bag)
+    assert (
+        main(
+            [
+                "--bag",
+                str(folder),
+                "--landmarks",
+                str(converted_dataset.landmarks),
+                "--repo-id",
+                "t/two",
+                "--root",
+                str(tmp_path / "two"),
+                "--no-progress",
+            ]
+        )
+        == 1
+    )  # replayed landmarks fit one bag
+    convert_recordings(
+        collect_bags([folder]),
+        "t/two",
+        tmp_path / "two",
+        ConvertConfig(),
+        detector=ReplayDetector(converted_dataset.landmarks),
+        progress=False,
+    )
+    meta = LeRobotDataset("t/two", root=tmp_path / "two").meta
+    assert meta.total_episodes == 2 and meta.total_frames == 2 * int(converted_dataset.trajectory.keep.sum())
 
 
 def test_help_reads_well() -> None:

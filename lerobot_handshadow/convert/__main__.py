@@ -140,6 +140,10 @@ def main(argv: list[str] | None = None) -> int:
                 write_sample_recording(bags[0], SampleConfig())
             else:
                 bags = collect_bags(args.bag)
+                if args.landmarks and len(bags) != 1:
+                    raise ValueError(
+                        f"--landmarks {args.landmarks} is for one recording, got {len(bags)} bags"
+                    )
             detector = None
             if args.landmarks:
                 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
