@@ -1,0 +1,44 @@
+"""Pass 1 (observe): parallel detection keeps timeline order and matches a single detector."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lerobot_handshadow.convert.bag_reader import open_recording
+from lerobot_handshadow.convert.deproject import DeprojectConfig
+from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
+from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig, HandSelector
+from lerobot_handshadow.convert.observe import ObserveConfig, hand_roi_px, observe_hand
+
+
+def _observe(converted_dataset, workers: int):
+    config = ObserveConfig(detect_workers=workers, chunk_frames=7, warmup_frames=2)
+    detectors = [ReplayDetector(converted_dataset.landmarks) for _ in range(workers)]
+    with open_recording(converted_dataset.bag) as recording:
+        return observe_hand(
+            recording,
+            detectors,
+            HandSelector(HandSelectionConfig()),
+            DeprojectConfig(),
+            converted_dataset.fps,
+            progress=False,
+            config=config,
+        )
+
+
+def test_parallel_detectors_give_the_sequential_result_in_order(converted_dataset) -> None:
+    one, three = _observe(converted_dataset, 1), _observe(converted_dataset, 3)
+    np.testing.assert_array_equal(three.t_s, one.t_s)
+    assert np.all(np.diff(three.t_s) > 0)
+    np.testing.assert_array_equal(three.detected, one.detected)
+    np.testing.assert_allclose(three.p_cam_m, one.p_cam_m, equal_nan=True)
+    # the two frames without a hand in the replay file are missing, the rest deprojected
+    assert not one.detected[20] and not one.detected[21] and one.hand_accepted[one.detected].all()
+    truth = converted_dataset.truth
+    error_mm = np.linalg.norm(one.p_cam_m[one.detected] - truth.p_cam_m[one.detected], axis=-1) * 1e3
+    assert np.nanmedian(error_mm) < 15.0  # depth of the visible surface, not the joint centre
+
+
+def test_hand_roi_is_clipped_to_the_image() -> None:
+    uv = np.array([[-5.0, 10.0], [30.0, 478.0]])
+    assert hand_roi_px(uv, 4, 640, 480) == (0, 6, 35, 480)
