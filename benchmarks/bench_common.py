@@ -29,8 +29,8 @@ import numpy as np
 
 from lerobot_handshadow.convert.bag_reader import open_recording
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
-from lerobot_handshadow.convert.deproject import pixels_to_normalised
 from lerobot_handshadow.convert.extrinsics import camera_to_base
+from lerobot_handshadow.convert.lens import pixel_rays
 from lerobot_handshadow.convert.sample import SampleConfig, truth_path, write_sample_recording
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
@@ -166,7 +166,7 @@ def plane_depth_m(intr: Intrinsics, cam_to_base: RigidTransform, height_m: float
     ray misses it."""
     v, u = np.mgrid[0 : intr.height, 0 : intr.width]
     uv = np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64)
-    rays_cam = np.concatenate([pixels_to_normalised(uv, intr), np.ones((uv.shape[0], 1))], axis=1)
+    rays_cam = pixel_rays(intr, uv)
     rays_z_base = rays_cam @ cam_to_base.R.T[:, 2]
     with np.errstate(divide="ignore"):
         depth = (height_m - cam_to_base.t_m[2]) / rays_z_base

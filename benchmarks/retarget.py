@@ -19,10 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lerobot_handshadow.convert.deproject import deproject_landmarks, pixels_to_normalised, project_points
+from lerobot_handshadow.convert.deproject import deproject_landmarks
 from lerobot_handshadow.convert.extrinsics import camera_to_base
 from lerobot_handshadow.convert.gripper import GripperEstimator
 from lerobot_handshadow.convert.hand_pose import gripper_target_from_landmarks
+from lerobot_handshadow.convert.lens import pixel_rays, project_points
 from lerobot_handshadow.convert.synthetic_hand import SyntheticHandConfig, hand_landmarks_for_gripper
 from lerobot_handshadow.robot.ik import IKConfig, solve_ik, solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import load_chain
@@ -51,13 +52,12 @@ def scripted_frames(frames_per_segment: int = 24) -> list[Frames]:
     chain, cam_to_base, config = load_chain(), camera_to_base(), SyntheticHandConfig()
     base_to_cam = cam_to_base.inverse()
     v, u = np.mgrid[0 : INTR.height, 0 : INTR.width]
-    rays = np.concatenate([pixels_to_normalised(np.stack([u.ravel(), v.ravel()], 1).astype(float), INTR),
-                           np.ones((u.size, 1))], axis=1)
+    rays = pixel_rays(INTR, np.stack([u.ravel(), v.ravel()], 1).astype(float))
     table = (-cam_to_base.t_m[2] / (rays @ cam_to_base.R.T)[:, 2]).reshape(INTR.height, INTR.width)
     frames = []
     for T, opening in zip(chain.fk(q), g, strict=True):
         p_cam = base_to_cam.apply(hand_landmarks_for_gripper(T, opening, config))
-        uv = project_points(p_cam, INTR)
+        uv = project_points(INTR, p_cam)
         depth = table.copy()
         for (cu, cv), z in zip(np.rint(uv).astype(int), p_cam[:, 2], strict=True):
             patch = depth[cv - 4 : cv + 5, cu - 4 : cu + 5]

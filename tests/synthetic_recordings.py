@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_handshadow.convert.hands.replay_detector import save_detections
+from lerobot_handshadow.convert.lens import pixel_rays
 from lerobot_handshadow.convert.sample import SampleConfig, SampleTruth, sample_bag_writer, sample_truth
 from lerobot_handshadow.types import HandDetection
 
@@ -25,7 +26,7 @@ def table_depth_m(config: SampleConfig, T_base_cam: np.ndarray) -> np.ndarray:
     """Depth (H, W) of the table plane z_base = 0 along the camera's optical axis; 0 where not seen."""
     intr = config.intrinsics
     v, u = np.mgrid[0 : intr.height, 0 : intr.width].astype(np.float64)
-    rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1)
+    rays = pixel_rays(intr, np.stack([u, v], axis=-1))
     down = rays @ T_base_cam[2, :3]
     with np.errstate(divide="ignore"):
         depth = np.where(down < 0.0, -T_base_cam[2, 3] / down, 0.0)

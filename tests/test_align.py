@@ -8,15 +8,15 @@ import cv2
 import numpy as np
 import pytest
 
-from lerobot_handshadow.convert.align import (
-    DepthAligner,
+from lerobot_handshadow.convert.align import DepthAligner
+from lerobot_handshadow.convert.bag_reader import open_recording
+from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
+from lerobot_handshadow.convert.lens import (
     distort_normalized,
     pixel_rays,
     project_points,
     undistort_normalized,
 )
-from lerobot_handshadow.convert.bag_reader import open_recording
-from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 # A 424x240 depth stream and a distorted 640x480 colour stream (D4xx-like), 15 mm apart.

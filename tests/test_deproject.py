@@ -6,13 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from lerobot_handshadow.convert.deproject import (
-    DeprojectConfig,
-    deproject_landmarks,
-    pixels_to_normalised,
-    project_points,
-    sample_depth,
-)
+from lerobot_handshadow.convert.deproject import DeprojectConfig, deproject_landmarks, sample_depth
+from lerobot_handshadow.convert.lens import pixel_rays, project_points
 from lerobot_handshadow.types import Intrinsics
 
 PINHOLE = Intrinsics(width=640, height=480, fx=615.0, fy=612.0, cx=318.5, cy=243.2)
@@ -33,7 +28,7 @@ def _landmark_grid(intr: Intrinsics, rng: np.random.Generator) -> np.ndarray:
     uv = np.stack([cols.ravel() * intr.width, rows.ravel() * intr.height], axis=1)
     uv += rng.uniform(-3, 3, (21, 2))
     z = rng.uniform(0.3, 0.8, 21)
-    xy = pixels_to_normalised(uv, intr)
+    xy = pixel_rays(intr, uv)[:, :2]
     return np.concatenate([xy * z[:, None], z[:, None]], axis=1)
 
 
@@ -42,7 +37,7 @@ def _render_depth(
 ) -> np.ndarray:
     """Depth image: a square of each point's depth around its projected pixel over a far plane."""
     depth = np.full((intr.height, intr.width), background_m, dtype=np.float32)
-    for (u, v), z in zip(np.rint(project_points(p_cam_m, intr)).astype(int), p_cam_m[:, 2], strict=True):
+    for (u, v), z in zip(np.rint(project_points(intr, p_cam_m)).astype(int), p_cam_m[:, 2], strict=True):
         depth[max(v - radius_px, 0) : v + radius_px + 1, max(u - radius_px, 0) : u + radius_px + 1] = z
     return depth
 
@@ -51,7 +46,7 @@ def test_pinhole_round_trip_is_exact() -> None:
     rng = np.random.default_rng(0)
     p = _landmark_grid(PINHOLE, rng)
     depth = _render_depth(p, PINHOLE).astype(np.float64)
-    out = deproject_landmarks(project_points(p, PINHOLE), depth, PINHOLE)
+    out = deproject_landmarks(project_points(PINHOLE, p), depth, PINHOLE)
     assert out.accepted and out.valid.all()
     np.testing.assert_allclose(out.p_cam_m, p, atol=1e-9)
 
@@ -61,7 +56,7 @@ def test_distortion_is_honoured(model: str) -> None:
     intr = DISTORTED[model]
     rng = np.random.default_rng(1)
     p = _landmark_grid(intr, rng)
-    uv = project_points(p, intr)
+    uv = project_points(intr, p)
     out = deproject_landmarks(uv, _render_depth(p, intr).astype(np.float64), intr)
     assert out.valid.all()
     np.testing.assert_allclose(out.p_cam_m, p, atol=1e-9)
@@ -77,15 +72,15 @@ def test_lens_models_agree_with_opencv() -> None:
     p = _landmark_grid(PINHOLE, rng)
     brown = DISTORTED["brown_conrady"]
     cv_uv, _ = cv2.projectPoints(p, np.zeros(3), np.zeros(3), K, np.array(brown.coeffs))
-    np.testing.assert_allclose(project_points(p, brown), cv_uv[:, 0], atol=1e-9)
+    np.testing.assert_allclose(project_points(brown, p), cv_uv[:, 0], atol=1e-9)
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
     cv_xy = cv2.undistortPointsIter(cv_uv, K, np.array(brown.coeffs), None, None, criteria)
-    np.testing.assert_allclose(pixels_to_normalised(cv_uv[:, 0], brown), cv_xy[:, 0], atol=1e-8)
+    np.testing.assert_allclose(pixel_rays(brown, cv_uv[:, 0])[:, :2], cv_xy[:, 0], atol=1e-8)
     fish = DISTORTED["kannala_brandt4"]
     pf = _landmark_grid(fish, rng)
     cv_f, _ = cv2.fisheye.projectPoints(pf[:, None, :], np.zeros(3), np.zeros(3), fish.K,
                                         np.array(fish.coeffs[:4]))
-    np.testing.assert_allclose(project_points(pf, fish), cv_f[:, 0], atol=1e-7)
+    np.testing.assert_allclose(project_points(fish, pf), cv_f[:, 0], atol=1e-7)
 
 
 def test_window_median_rejects_holes_and_outliers() -> None:
@@ -132,7 +127,7 @@ def test_mcp_fallback() -> None:
     assert out.valid[2]
     z5 = sample_depth(uv[5:6], depth)[0]
     assert out.p_cam_m[2, 2] == pytest.approx(z5)
-    ray = pixels_to_normalised(uv[2:3], PINHOLE)[0]
+    ray = pixel_rays(PINHOLE, uv[2:3])[0, :2]
     np.testing.assert_allclose(out.p_cam_m[2, :2] / out.p_cam_m[2, 2], ray)
     assert not deproject_landmarks(uv, depth, PINHOLE, DeprojectConfig(mcp_fallback=False)).valid[2]
     _hole(depth, uv[5])

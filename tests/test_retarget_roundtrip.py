@@ -16,10 +16,11 @@ import itertools
 import numpy as np
 import pytest
 
-from lerobot_handshadow.convert.deproject import deproject_landmarks, pixels_to_normalised, project_points
+from lerobot_handshadow.convert.deproject import deproject_landmarks
 from lerobot_handshadow.convert.extrinsics import camera_to_base
 from lerobot_handshadow.convert.gripper import GripperEstimator
 from lerobot_handshadow.convert.hand_pose import gripper_target_from_landmarks
+from lerobot_handshadow.convert.lens import pixel_rays, project_points
 from lerobot_handshadow.convert.synthetic_hand import SyntheticHandConfig, hand_landmarks_for_gripper
 from lerobot_handshadow.robot.ik import solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import load_chain
@@ -57,7 +58,7 @@ def _pick_and_place(frames_per_segment: int = 24) -> tuple[np.ndarray, np.ndarra
 def _table_depth(cam_to_base: RigidTransform) -> np.ndarray:
     """Depth (H, W, m) of the table plane z = 0 seen by the camera."""
     v, u = np.mgrid[0 : INTR.height, 0 : INTR.width]
-    xy = pixels_to_normalised(np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64), INTR)
+    xy = pixel_rays(INTR, np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64))[:, :2]
     rays_base = np.concatenate([xy, np.ones((len(xy), 1))], axis=1) @ cam_to_base.R.T
     depth = -cam_to_base.t_m[2] / rays_base[:, 2]  # z_cam of the ray's hit with the table
     return np.where(depth > 0, depth, 0.0).reshape(INTR.height, INTR.width)
@@ -69,7 +70,7 @@ def _render(
     """Pixels of the landmarks and a depth image: a disc of each landmark's depth (radius ``radius_m``
     plus ``margin_px``, so that a detector error of that size still lands on the landmark's own
     surface) over the table, nearest wins."""
-    uv = project_points(p_cam_m, INTR)
+    uv = project_points(INTR, p_cam_m)
     centre = np.rint(uv).astype(int)
     r_px = radius_m * INTR.fx / p_cam_m[:, 2] + margin_px
     reach = int(np.ceil(r_px.max()))

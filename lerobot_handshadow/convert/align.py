@@ -12,8 +12,7 @@ refined by intersecting its own ray with the local tangent plane of the surface 
 planes, instead of copying the depth-pixel centre's value over the whole footprint).
 
 Pixel coordinates: ``u`` right, ``v`` down, origin at the centre of the top-left pixel.
-Lens distortion follows librealsense's ``rsutil.h``: ``distort_normalized`` is the projection
-(3-D → pixel) model of each stream and ``undistort_normalized`` its numerical inverse.
+Lens distortion: :mod:`lerobot_handshadow.convert.lens`.
 """
 
 from __future__ import annotations
@@ -22,18 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lerobot_handshadow.convert.lens import check_model, distort_normalized, pixel_rays
 from lerobot_handshadow.types import Intrinsics, RigidTransform
-
-BROWN_CONRADY_MODELS = ("brown_conrady", "plumb_bob")
-"""OpenCV's radial-tangential model (tangential terms on the undistorted coordinates)."""
-MODIFIED_BROWN_CONRADY_MODELS = ("modified_brown_conrady", "inverse_brown_conrady")
-"""librealsense's variant: tangential terms on the radially distorted coordinates."""
-SUPPORTED_DISTORTION_MODELS = (
-    "none",
-    *BROWN_CONRADY_MODELS,
-    *MODIFIED_BROWN_CONRADY_MODELS,
-    "kannala_brandt4",
-)
 
 _NO_SURFACE = np.iinfo(np.int64).max
 
@@ -61,69 +50,6 @@ class AlignConfig:
     """Fixed-point iterations when inverting a lens distortion model."""
 
 
-def _check_model(intr: Intrinsics, role: str) -> None:
-    if intr.has_distortion and intr.model not in SUPPORTED_DISTORTION_MODELS:
-        raise ValueError(
-            f"distortion model {intr.model!r} of the {role} stream (coefficients {intr.coeffs}) is not "
-            f"supported; expected one of {SUPPORTED_DISTORTION_MODELS}"
-        )
-
-
-def distort_normalized(intr: Intrinsics, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Apply the stream's projection distortion to normalised image coordinates ``(X/Z, Y/Z)``."""
-    if not intr.has_distortion:
-        return x, y
-    _check_model(intr, f"{intr.width}x{intr.height}")
-    coeffs = (*(float(c) for c in intr.coeffs), 0.0, 0.0, 0.0, 0.0, 0.0)
-    if intr.model == "kannala_brandt4":
-        k1, k2, k3, k4 = coeffs[:4]
-        r = np.hypot(x, y)
-        theta = np.arctan(r)
-        t2 = theta * theta
-        rd = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
-        scale = np.where(r > 1e-9, rd / np.maximum(r, 1e-9), 1.0)
-        return x * scale, y * scale
-    k1, k2, p1, p2, k3 = coeffs[:5]
-    r2 = x * x + y * y
-    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    if intr.model in MODIFIED_BROWN_CONRADY_MODELS:
-        x, y = x * radial, y * radial
-        return x + 2 * p1 * x * y + p2 * (r2 + 2 * x * x), y + 2 * p2 * x * y + p1 * (r2 + 2 * y * y)
-    return (
-        x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-        y * radial + 2 * p2 * x * y + p1 * (r2 + 2 * y * y),
-    )
-
-
-def undistort_normalized(
-    intr: Intrinsics, x_d: np.ndarray, y_d: np.ndarray, iterations: int = 20
-) -> tuple[np.ndarray, np.ndarray]:
-    """Invert :func:`distort_normalized` by fixed-point iteration (RealSense lenses are mild)."""
-    if not intr.has_distortion:
-        return x_d, y_d
-    x, y = x_d.copy(), y_d.copy()
-    for _ in range(iterations):
-        xx, yy = distort_normalized(intr, x, y)
-        x, y = x + (x_d - xx), y + (y_d - yy)
-    return x, y
-
-
-def pixel_rays(intr: Intrinsics, uv_px: np.ndarray, iterations: int = 20) -> np.ndarray:
-    """(..., 2) pixel coordinates → (..., 3) rays ``(x, y, 1)`` in the stream's optical frame."""
-    uv_px = np.asarray(uv_px, dtype=np.float64)
-    x_d = (uv_px[..., 0] - intr.cx) / intr.fx
-    y_d = (uv_px[..., 1] - intr.cy) / intr.fy
-    x, y = undistort_normalized(intr, x_d, y_d, iterations)
-    return np.stack([x, y, np.ones_like(x)], axis=-1)
-
-
-def project_points(intr: Intrinsics, p_m: np.ndarray) -> np.ndarray:
-    """(..., 3) points in the stream's optical frame (m) → (..., 2) pixel coordinates."""
-    z = p_m[..., 2]
-    x, y = distort_normalized(intr, p_m[..., 0] / z, p_m[..., 1] / z)
-    return np.stack([x * intr.fx + intr.cx, y * intr.fy + intr.cy], axis=-1)
-
-
 def _grid_rays(intr: Intrinsics, offset_px: float, shape: tuple[int, int], iterations: int) -> np.ndarray:
     """Rays through a regular grid of pixel positions ``(col + offset, row + offset)``."""
     rows, cols = shape
@@ -148,8 +74,8 @@ class DepthAligner:
     ) -> None:
         if not np.isfinite(depth_units_m) or depth_units_m <= 0:
             raise ValueError(f"depth_units_m must be a positive number of metres, got {depth_units_m!r}")
-        _check_model(depth_intr, "depth")
-        _check_model(color_intr, "colour")
+        check_model(depth_intr, "depth")
+        check_model(color_intr, "colour")
         self.depth_intr = depth_intr
         self.color_intr = color_intr
         self.depth_to_color = depth_to_color

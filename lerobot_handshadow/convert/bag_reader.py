@@ -38,7 +38,8 @@ from rosbags.interfaces import Connection
 from rosbags.rosbag1 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from lerobot_handshadow.convert.align import SUPPORTED_DISTORTION_MODELS, AlignConfig, DepthAligner
+from lerobot_handshadow.convert.align import AlignConfig, DepthAligner
+from lerobot_handshadow.convert.lens import SUPPORTED_DISTORTION_MODELS
 from lerobot_handshadow.convert.timeline import ConstantRateTimeline, TimelineReport
 from lerobot_handshadow.types import Intrinsics, RGBDFrame, RigidTransform
 

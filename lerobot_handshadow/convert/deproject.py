@@ -20,15 +20,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lerobot_handshadow.convert.lens import pixel_rays
 from lerobot_handshadow.types import NUM_LANDMARKS, Intrinsics
 
 THUMB_MCP, INDEX_MCP = 2, 5
-_BROWN = ("brown_conrady", "plumb_bob")
-_MODIFIED = ("inverse_brown_conrady", "modified_brown_conrady")
-_FISHEYE = ("kannala_brandt4",)
-_MODELS = ("none", *_BROWN, *_MODIFIED, *_FISHEYE)
-
-
 @dataclass(frozen=True)
 class DeprojectConfig:
     """Depth sampling and validity rules."""
@@ -62,72 +57,6 @@ class DeprojectedHand(NamedTuple):
     """(21,) landmark has a depth (after the MCP fallback)."""
     accepted: bool
     """The hand passes the valid-fraction rule."""
-
-
-def _check_model(intr: Intrinsics) -> None:
-    if intr.model not in _MODELS:
-        raise ValueError(f"unsupported distortion model {intr.model!r}; supported: {', '.join(_MODELS)}")
-
-
-def _distort(x: np.ndarray, y: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """Forward lens model on normalised coordinates (as librealsense ``rs2_project_point_to_pixel``)."""
-    if intr.model in _FISHEYE:
-        k1, k2, k3, k4 = intr.coeffs[:4]
-        r = np.maximum(np.hypot(x, y), 1e-12)
-        theta = np.arctan(r)
-        t2 = theta * theta
-        scale = theta * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) / r
-        return x * scale, y * scale
-    k1, k2, p1, p2, k3 = intr.coeffs[:5]
-    r2 = x * x + y * y
-    f = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    if intr.model in _MODIFIED:  # tangential terms on the radially distorted point
-        x, y = x * f, y * f
-        f = 1.0
-    return x * f + 2 * p1 * x * y + p2 * (r2 + 2 * x * x), y * f + 2 * p2 * x * y + p1 * (r2 + 2 * y * y)
-
-
-def undistort_normalised(
-    xd: np.ndarray, yd: np.ndarray, intr: Intrinsics, iterations: int = 20
-) -> tuple[np.ndarray, np.ndarray]:
-    """Invert the lens model: distorted normalised coordinates → undistorted (vectorised)."""
-    _check_model(intr)
-    if not intr.has_distortion:
-        return xd, yd
-    if intr.model in _FISHEYE:
-        k1, k2, k3, k4 = intr.coeffs[:4]
-        rd = np.maximum(np.hypot(xd, yd), 1e-12)
-        theta = rd.copy()
-        for _ in range(iterations):  # Newton on θ(1 + k1θ² + …) = rd
-            t2 = theta * theta
-            f = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) - rd
-            df = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + 9 * t2 * k4)))
-            theta = theta - f / df
-        scale = np.tan(theta) / rd
-        return xd * scale, yd * scale
-    x, y = xd.copy(), yd.copy()
-    for _ in range(iterations):  # fixed point x ← x + (x_d − distort(x))
-        xe, ye = _distort(x, y, intr)
-        x, y = x + (xd - xe), y + (yd - ye)
-    return x, y
-
-
-def pixels_to_normalised(uv_px: np.ndarray, intr: Intrinsics, iterations: int = 20) -> np.ndarray:
-    """(N, 2) pixels → (N, 2) undistorted normalised image coordinates ``(X/Z, Y/Z)``."""
-    xd = (uv_px[:, 0] - intr.cx) / intr.fx
-    yd = (uv_px[:, 1] - intr.cy) / intr.fy
-    x, y = undistort_normalised(xd, yd, intr, iterations)
-    return np.stack([x, y], axis=1)
-
-
-def project_points(p_cam_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
-    """(N, 3) camera-frame points (m, z > 0) → (N, 2) pixels, lens distortion applied."""
-    _check_model(intr)
-    p = np.asarray(p_cam_m, dtype=np.float64)
-    x, y = p[:, 0] / p[:, 2], p[:, 1] / p[:, 2]
-    if intr.has_distortion:
-        x, y = _distort(x, y, intr)
-    return np.stack([intr.fx * x + intr.cx, intr.fy * y + intr.cy], axis=1)
 
 
 @functools.cache
@@ -179,7 +108,7 @@ def deproject_landmarks(
         missing, donor = (THUMB_MCP, INDEX_MCP) if valid[INDEX_MCP] else (INDEX_MCP, THUMB_MCP)
         if np.isfinite(uv_px[missing]).all():
             z[missing], valid[missing] = z[donor], True
-    xy = pixels_to_normalised(uv_px, intr, config.undistort_iterations)
+    xy = pixel_rays(intr, uv_px, config.undistort_iterations)[:, :2]
     p_cam_m = np.concatenate([xy * z[:, None], z[:, None]], axis=1)
     p_cam_m[~valid] = np.nan
     accepted = bool(valid.sum() >= math.ceil(config.min_valid_fraction * NUM_LANDMARKS - 1e-9))

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from lerobot_handshadow.convert.lens import project_points
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 HAND_BONES = np.array([
@@ -23,9 +24,6 @@ HAND_BONES = np.array([
     (9, 13), (13, 14), (14, 15), (15, 16), (13, 17), (17, 18), (18, 19), (19, 20), (0, 17),
 ])
 """MediaPipe's 21-landmark hand skeleton as (parent, child) landmark index pairs."""
-
-_DISTORTION_MODELS = {"brown_conrady", "modified_brown_conrady", "inverse_brown_conrady", "plumb_bob"}
-
 
 @dataclass(frozen=True)
 class CameraModel:
@@ -38,10 +36,8 @@ class CameraModel:
     def project(self, p_base_m: np.ndarray) -> np.ndarray:
         """Base-frame points (N, 3) → pixels (N, 2); NaN for points behind the camera."""
         p_cam_m = self.T_base_cam.inverse().apply(np.asarray(p_base_m, dtype=np.float64).reshape(-1, 3))
-        intr = self.intrinsics
-        dist = np.asarray(intr.coeffs, dtype=np.float64) if intr.model in _DISTORTION_MODELS else np.zeros(5)
-        uv_px, _ = cv2.projectPoints(p_cam_m, np.zeros(3), np.zeros(3), intr.K, dist)
-        uv_px = uv_px.reshape(-1, 2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv_px = project_points(self.intrinsics, p_cam_m)
         uv_px[p_cam_m[:, 2] <= 1e-6] = np.nan
         return uv_px
 
