@@ -105,6 +105,27 @@ def test_nan_elements_inside_valid_frames_are_filtered_separately() -> None:
     np.testing.assert_allclose(y[:, 3], zero_lag_smooth(x[:, 3], valid, FPS, 4.0))
 
 
+@pytest.mark.parametrize("method", ["zero_lag", "ema", "one_euro"])
+def test_all_runs_of_all_elements_at_once_equal_each_run_alone(method: str) -> None:
+    """Runs of every length (1 sample to the whole track) in many elements, with per-item validity
+    (T, 21) and NaN elements: filtered together, each run is exactly what filtering it alone gives."""
+    rng = np.random.default_rng(7)
+    x, _, _ = _track(150, seed=3)
+    t_s = np.arange(150) / 32.0  # exact frame period: every run alone has the track's rate
+    valid = rng.random((150, 21)) > 0.15  # many short runs
+    valid[:, 0] = True  # one landmark seen throughout
+    valid[40:90, 1] = True  # one long run among short ones
+    x[60:64, 2, 1] = np.nan  # one coordinate missing inside valid frames
+    config = SmoothingConfig(method, cutoff_hz=4.0, ema_alpha=0.6)
+    y = smooth(x, valid, t_s, config)
+    usable = valid[:, :, None] & np.isfinite(x)
+    assert np.array_equal(np.isfinite(y), usable)
+    for j, k in np.ndindex(21, 2):
+        for start, stop in valid_runs(usable[:, j, k]):
+            alone = smooth(x[start:stop, j, k], np.ones(stop - start, bool), t_s[start:stop], config)
+            np.testing.assert_array_equal(y[start:stop, j, k], alone)
+
+
 def test_butterworth_has_unit_dc_gain_and_rejects_bad_cutoff() -> None:
     b, a = butterworth2(5.0, FPS)
     assert b.sum() / a.sum() == pytest.approx(1.0)

@@ -71,3 +71,22 @@ def test_a_single_landmark_missing_inside_valid_frames_is_bridged_alone() -> Non
     np.testing.assert_allclose(out[10:14, 8], np.stack([t_s[10:14], 2 * t_s[10:14]], axis=1))
     assert np.isnan(out[20:40, 4]).all()
     assert np.isfinite(np.delete(out, 4, axis=1)).all()
+
+
+@pytest.mark.parametrize("method", ["linear", "hermite"])
+def test_per_landmark_validity_bridges_each_landmark_as_alone(method: str) -> None:
+    """``valid`` (T, 21): every landmark's gaps are its own, exactly as bridging it alone."""
+    rng = np.random.default_rng(1)
+    t_s = np.arange(120) / FPS
+    x = np.cumsum(rng.normal(0.0, 0.01, (120, 21, 3)), axis=0)
+    valid = rng.random((120, 21)) > 0.2
+    valid[30:45, 3] = False  # 15 frames: too long
+    valid[60:66, 4] = False  # 6 frames: bridged
+    x[80:82, 5, 2] = np.nan  # one coordinate without depth inside valid frames
+    out, bridged = bridge_gaps(t_s, x, valid, max_gap_s=0.3, method=method)  # type: ignore[arg-type]
+    assert bridged.shape == (120, 21)
+    for j in range(21):
+        alone, bridged_alone = bridge_gaps(t_s, x[:, j], valid[:, j], max_gap_s=0.3, method=method)  # type: ignore[arg-type]
+        np.testing.assert_array_equal(out[:, j], alone)
+        np.testing.assert_array_equal(bridged[:, j], bridged_alone)
+    assert bridged[60:66, 4].all() and not bridged[30:45, 3].any()

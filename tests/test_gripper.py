@@ -12,7 +12,9 @@ from lerobot_handshadow.convert.gripper import (
     GripperEstimator,
     GripperSource,
     estimate_gripper,
+    gripper_angles,
     opening_angle,
+    opening_angles,
     phi_for_angle,
 )
 
@@ -114,6 +116,34 @@ def test_estimate_gripper_over_a_recording() -> None:
     np.testing.assert_allclose(angles, [0.4, 0.6, 0.6, 1.0, 1.0])
     assert sources == [GripperSource.TIPS, GripperSource.TIPS, GripperSource.HOLD, GripperSource.TIPS,
                        GripperSource.HOLD]
+
+
+@pytest.mark.parametrize("mode", ["normal", "offset", "binary"])
+def test_whole_track_equals_the_streaming_estimator(mode: str) -> None:
+    """Offline (array operations over the track) and streaming (frame by frame) give the same angles
+    and sources: tips, knuckles, hold, mid-open before the first measurement, binary hysteresis."""
+    rng = np.random.default_rng(3)
+    T = 80
+    phis = math.radians(60.0) + math.radians(10.0) * np.sin(np.arange(T) / 4.0) + rng.normal(0, 0.02, T)
+    p = np.stack([_hand(phi, knuckle_phi_rad=phi - 0.1) for phi in phis])
+    valid = np.ones((T, 21), dtype=bool)
+    valid[:3] = False  # nothing seen yet: mid-open
+    valid[10:14, 8] = False  # index tip missing: knuckles
+    valid[20:26] = False  # tracking lost: hold
+    valid[30:33, [4, 7]] = False  # neither pair: hold
+    p[40, 4] = np.nan  # flagged valid but not finite: as if missing (knuckles)
+    config = GripperConfig(mode=mode)
+    angles, sources = estimate_gripper(p, valid, config)
+    est = GripperEstimator(config)
+    streamed = [est.update(p[t], valid[t]) for t in range(T)]
+    np.testing.assert_array_equal(angles, [e.angle_rad for e in streamed])
+    assert sources == [e.source for e in streamed]
+    assert set(sources) == set(GripperSource)
+    if mode == "binary":  # the track crosses the band several times
+        assert len(np.flatnonzero(np.diff(angles))) >= 2
+    phi, from_tips = opening_angles(p, valid, config)
+    np.testing.assert_array_equal(gripper_angles(phi, config), angles)
+    assert not from_tips[40] and np.isfinite(phi[40])
 
 
 def test_phi_for_angle_inverts_the_mapping() -> None:

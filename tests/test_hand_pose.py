@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from lerobot_handshadow.convert.gripper import GripperConfig, GripperEstimator
-from lerobot_handshadow.convert.hand_pose import HandPoseConfig, gripper_target_from_landmarks, hand_frame
+from lerobot_handshadow.convert.hand_pose import (
+    HandPoseConfig,
+    gripper_target_from_landmarks,
+    gripper_targets_from_landmarks,
+    hand_frame,
+)
 from lerobot_handshadow.convert.synthetic_hand import (
     SyntheticHandConfig,
     anatomical_hand,
@@ -113,6 +118,35 @@ def test_fallbacks_and_rejections() -> None:
     assert gripper_target_from_landmarks(collapsed, ALL) is None
     with pytest.raises(ValueError, match=r"\(21, 3\)"):
         gripper_target_from_landmarks(p[:20], ALL[:20])
+
+
+def test_a_whole_track_at_once_equals_frame_by_frame() -> None:
+    """The converter's batched targets: every frame as the per-frame function gives it (bit for bit),
+    with the fallbacks and rejections mixed in one track; a non-finite landmark counts as missing."""
+    rng = np.random.default_rng(5)
+    T = 40
+    p = np.stack([anatomical_hand(rng.uniform(0.1, 1.2)) @ _random_rotation(rng).T + rng.uniform(-1, 1, 3)
+                  for _ in range(T)])
+    valid = np.ones((T, 21), dtype=bool)
+    valid[1::6, 8] = False  # tip missing: wrist fallback
+    valid[2::6, [0, 4]] = False  # tip and wrist missing: no target
+    valid[3::6, 2] = False  # thumb MCP missing: no target
+    p[4::6, 5] = p[4::6, 2] + 1e-4  # collapsed MCPs: no target
+    p[5::6, 4] = np.nan  # flagged valid but not finite: as if missing (wrist fallback)
+    config = HandPoseConfig(tool_offset_m=(0.01, -0.02, 0.05))
+    track = gripper_targets_from_landmarks(p, valid, config)
+    for t in range(T):
+        one = gripper_target_from_landmarks(p[t], valid[t], config)
+        assert track.valid[t] == (one is not None)
+        if one is None:
+            assert np.isnan(track.T_base_tool[t]).all()
+            continue
+        np.testing.assert_array_equal(track.T_base_tool[t], one.T_base_tool)
+        np.testing.assert_array_equal(track.R_base_hand[t], one.R_base_hand)
+        assert track.used_wrist_fallback[t] == one.used_wrist_fallback == (t % 6 in (1, 5))
+    np.testing.assert_array_equal(track.valid, [t % 6 not in (2, 3, 4) for t in range(T)])
+    with pytest.raises(ValueError, match=r"\(T, 21, 3\)"):
+        gripper_targets_from_landmarks(p[:, :20], valid[:, :20])
 
 
 def test_thumb_on_fixed_jaw_turns_target_180_degrees_about_approach() -> None:

@@ -1,9 +1,11 @@
 """Temporal filters for tracks shaped ``(T, ...)`` (landmarks in px or m, joint angles in rad).
 
-Every offline filter takes the signal ``x`` of shape ``(T, ...)`` and a ``(T,)`` bool ``valid``
-mask. Invalid frames (and NaN elements inside valid frames) never enter a filter: each run of
-consecutive valid samples of an element is filtered on its own, and invalid samples stay NaN in
-the output. Filters act on every scalar channel independently, so units pass through unchanged.
+Every offline filter takes the signal ``x`` of shape ``(T, ...)`` and a bool ``valid`` mask, per
+frame ``(T,)`` or per frame and item (a leading part of ``x``'s shape, e.g. ``(T, 21)`` for
+landmarks ``(T, 21, 3)``). Invalid samples (and NaN elements inside valid ones) never enter a
+filter: each run of consecutive valid samples of an element is filtered on its own, and invalid
+samples stay NaN in the output. Filters act on every scalar channel independently, so units pass
+through unchanged.
 
 * :func:`ema` — the paper's causal exponential moving average (α = 0.8 on landmarks, 0.5 on
   joints). It lags: ``(1 − α) / α`` frames for a ramp.
@@ -15,7 +17,8 @@ the output. Filters act on every scalar channel independently, so units pass thr
 * :class:`SmoothingConfig` + :func:`smooth` — choose one of the above by configuration.
 * :func:`estimate_lag_frames` — how many frames a filtered track trails its input.
 
-The recursions are sequential in time but vectorised over all channels.
+The recursions are sequential in time but vectorised over all channels and all their runs at once
+(:func:`map_runs`).
 """
 
 from __future__ import annotations
@@ -42,36 +45,64 @@ def _check_track(x: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarr
     valid = np.asarray(valid, dtype=bool)
     if x.ndim == 0:
         raise ValueError("x must have a time axis: expected shape (T, ...), got a scalar")
-    if valid.shape != (x.shape[0],):
-        raise ValueError(f"valid must have shape ({x.shape[0]},), one flag per frame of x, got {valid.shape}")
+    if valid.ndim == 0 or valid.shape != x.shape[: valid.ndim]:
+        raise ValueError(
+            f"valid must have shape ({x.shape[0]},), one flag per frame of x, or a leading part of x's shape "
+            f"{x.shape} (one flag per frame and item), got {valid.shape}"
+        )
     return x, valid
 
 
-def map_valid_runs(
-    x: np.ndarray, valid: np.ndarray, fn: Callable[[np.ndarray, slice], np.ndarray]
-) -> np.ndarray:
-    """Apply ``fn(x_run, frames)`` to every run of consecutive valid samples.
+def _per_element(valid: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``valid`` (a leading part of ``x``'s shape) broadcast over the remaining axes of ``x``."""
+    return valid.reshape(valid.shape + (1,) * (x.ndim - valid.ndim))
 
-    ``x_run`` is ``(L, N)``: the ``N`` flattened channels that share the same validity pattern,
-    over the frames ``frames``; ``fn`` returns an array of the same shape. Channels with the
-    same pattern (the usual case: all of them) are processed together. Returns ``x``'s shape,
-    NaN where a sample was invalid.
+
+def _element_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs of True down each column of a ``(T, N)`` mask: ``(column, start, stop)``, three ``(K,)``
+    int arrays ordered by column, then start (``[start, stop)`` rows)."""
+    edges = np.diff(np.asarray(mask, dtype=np.int8).T, axis=1, prepend=0, append=0)
+    column, start = np.nonzero(edges == 1)
+    return column, start, np.nonzero(edges == -1)[1]
+
+
+def map_runs(
+    x: np.ndarray, valid: np.ndarray, fn: Callable[[np.ndarray, np.ndarray], np.ndarray]
+) -> np.ndarray:
+    """Apply ``fn(runs, length)`` to the runs of consecutive valid samples of all elements together.
+
+    A sample enters only when its frame (or item: ``valid`` may be per frame and item) is valid and
+    it is finite. ``runs`` is ``(L, K)``: run ``k`` down column ``k`` from row 0, rows past its
+    ``length[k]`` repeat its last sample; ``fn`` returns an array of that shape whose first
+    ``length[k]`` rows of each column are the filtered run. Runs are batched by length (lengths
+    within a factor of 2 per call), so the padding costs at most as much as the runs themselves.
+    Returns ``x``'s shape, NaN where a sample was not used.
     """
     x, valid = _check_track(x, valid)
     T = x.shape[0]
     flat = x.reshape(T, -1)
+    mask = (_per_element(valid, x) & np.isfinite(x)).reshape(T, -1)
     out = np.full_like(flat, np.nan)
-    if flat.size == 0:
-        return out.reshape(x.shape)
-    mask = valid[:, None] & np.isfinite(flat)
-    patterns, inverse = np.unique(mask, axis=1, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    for group in range(patterns.shape[1]):
-        cols = np.flatnonzero(inverse == group)
-        for start, stop in valid_runs(patterns[:, group]):
-            frames = slice(int(start), int(stop))
-            out[frames, cols] = fn(flat[frames, cols], frames)
+    column, start, stop = _element_runs(mask)
+    length = stop - start
+    octave = np.frexp(length)[1]  # 2^(octave−1) ≤ length < 2^octave
+    for batch in np.unique(octave):
+        k = np.flatnonzero(octave == batch)
+        i = np.arange(int(length[k].max()))[:, None]
+        rows = start[k] + np.minimum(i, length[k] - 1)
+        inside = i < length[k]
+        filtered = fn(flat[rows, column[k]], length[k])
+        out[rows[inside], np.broadcast_to(column[k], inside.shape)[inside]] = filtered[inside]
     return out.reshape(x.shape)
+
+
+def _reverse_runs(runs: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Each column ``k`` of ``runs`` ``(L, K)`` reversed within its first ``length[k]`` rows; rows past
+    that are 0."""
+    i = np.arange(runs.shape[0])[:, None]
+    out = runs[np.clip(length - 1 - i, 0, None), np.arange(runs.shape[1])]
+    out[i >= length] = 0.0
+    return out
 
 
 def _dc_initial_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -81,27 +112,32 @@ def _dc_initial_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 
 def _lfilter(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """IIR filter ``(b, a)`` (``a[0] == 1``) along axis 0 of ``(L, N)``, started at rest at ``x[0]``."""
-    z = _dc_initial_state(b, a)[:, None] * x[0]
-    y = np.empty_like(x)
-    for n in range(x.shape[0]):
-        y[n] = b[0] * x[n] + z[0]
-        z_next = b[1:, None] * x[n] - a[1:, None] * y[n]
-        z_next[:-1] += z[1:]
-        z = z_next
-    return y
+    """IIR filter ``(b, a)`` (``a[0] == 1``) along axis 0 of ``(L, N)``, started at rest at ``x[0]``
+    (transposed direct form II)."""
+    order = len(a) - 1
+    feedback = list(a[1:])
+    z = list(_dc_initial_state(b, a)[:, None] * x[0])
+    y = []
+    for bx in zip(*(b[:, None, None] * x), strict=True):  # bx[k] = b[k] · x[n]
+        y_n = bx[0] + z[0]
+        y.append(y_n)
+        z = [bx[k + 1] - feedback[k] * y_n + z[k + 1] for k in range(order - 1)] + [
+            bx[order] - feedback[-1] * y_n
+        ]
+    return np.array(y)
 
 
 def ema(x: np.ndarray, valid: np.ndarray, alpha: float) -> np.ndarray:
     """Causal EMA ``y_t = α·x_t + (1 − α)·y_{t−1}``, restarted at ``y = x`` on each valid run.
 
-    ``alpha`` in (0, 1]: 1 is no smoothing. Units and shape of ``x`` (``(T, ...)``) are kept.
+    ``alpha`` in (0, 1]: 1 is no smoothing. Units and shape of ``x`` (``(T, ...)``) are kept;
+    ``valid`` is per frame ``(T,)`` or per frame and item (a leading part of ``x``'s shape).
     """
     if not 0.0 < alpha <= 1.0:
         raise ValueError(f"ema alpha must be in (0, 1], got {alpha}")
     b = np.array([alpha, 0.0])
     a = np.array([1.0, alpha - 1.0])
-    return map_valid_runs(x, valid, lambda run, _frames: _lfilter(b, a, run))
+    return map_runs(x, valid, lambda runs, _length: _lfilter(b, a, runs))
 
 
 def butterworth2(cutoff_hz: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -116,23 +152,34 @@ def butterworth2(cutoff_hz: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
     return b, a
 
 
-def _filtfilt(b: np.ndarray, a: np.ndarray, x: np.ndarray, pad: int) -> np.ndarray:
-    """Zero-phase forward-backward filtering of ``(L, N)``.
+def _filtfilt(b: np.ndarray, a: np.ndarray, runs: np.ndarray, length: np.ndarray, pad: int) -> np.ndarray:
+    """Zero-phase forward-backward filtering of the runs ``(L, K)`` (see :func:`map_runs`).
 
-    The line through the run's end samples is removed first and added back after, and the
-    residual (zero at both ends) is extended by odd reflection: straight lines pass exactly and
-    the ends carry no start-up transient.
+    The line through each run's end samples is removed first and added back after, and the
+    residual (zero at both ends) is extended by odd reflection of ``min(pad, length − 1)`` samples
+    at each end: straight lines pass exactly and the ends carry no start-up transient. Runs shorter
+    than 3 samples are returned as they are.
     """
-    length = x.shape[0]
-    if length < 3:
-        return x.copy()
-    line = x[0] + (x[-1] - x[0]) * np.linspace(0.0, 1.0, length)[:, None]
-    r = x - line
-    pad = min(pad, length - 1)
-    r = np.concatenate((-r[pad:0:-1], r, -r[-2 : -pad - 2 : -1]))
-    y = _lfilter(b, a, r)
-    y = _lfilter(b, a, y[::-1])[::-1]
-    return y[pad : pad + length] + line
+    column = np.arange(runs.shape[1])
+    i = np.arange(runs.shape[0])[:, None]
+    ramp = i * (1.0 / np.maximum(length - 1, 1))  # 0 → 1 along each run (as np.linspace), 1 at its end
+    ramp[length - 1, column] = 1.0
+    first, last = runs[0], runs[length - 1, column]
+    line = first + (last - first) * ramp
+    r = runs - line
+    # Odd reflection: padded[j] is −r[pad − j] before the run, r[j − pad] on it, −r[2·length + pad − 2 − j]
+    # after it, and 0 past the padded length.
+    pad_k = np.minimum(pad, length - 1)
+    padded_length = length + 2 * pad_k
+    j = np.arange(int(padded_length.max()))[:, None]
+    lead, tail = j < pad_k, j >= pad_k + length
+    src = np.where(lead, pad_k - j, np.where(tail, 2 * length + pad_k - 2 - j, j - pad_k))
+    padded = r[np.clip(src, 0, length - 1), column]
+    padded = np.where(lead | tail, -padded, padded)
+    padded[j >= padded_length] = 0.0
+    y = _lfilter(b, a, _reverse_runs(_lfilter(b, a, padded), padded_length))  # y is time-reversed
+    out = y[np.clip(length + pad_k - 1 - i, 0, None), column] + line
+    return np.where(length < 3, runs, out)
 
 
 def zero_lag_smooth(x: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
@@ -143,12 +190,14 @@ def zero_lag_smooth(x: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: flo
     by odd reflection (one cutoff period, at most the run length − 1): straight-line motion
     passes unchanged up to the run's edges, whose end samples stay at their raw values (as with
     any odd-padded forward-backward filter). Runs of one or two samples are returned as they are.
+    ``valid`` is per frame ``(T,)`` or per frame and item (a leading part of ``x``'s shape); all
+    runs of all elements are filtered in one vectorised pass.
     """
     if fps <= 0.0:
         raise ValueError(f"fps must be positive, got {fps}")
     b, a = butterworth2(cutoff_hz, fps)
     pad = math.ceil(fps / cutoff_hz)
-    return map_valid_runs(x, valid, lambda run, _frames: _filtfilt(b, a, run, pad))
+    return map_runs(x, valid, lambda runs, length: _filtfilt(b, a, runs, length, pad))
 
 
 def _smoothing_factor(cutoff_hz: np.ndarray | float, dt_s: float) -> np.ndarray | float:
@@ -207,13 +256,12 @@ class OneEuroFilter:
 def one_euro(
     x: np.ndarray, valid: np.ndarray, t_s: np.ndarray, min_cutoff_hz: float, beta: float, d_cutoff_hz: float
 ) -> np.ndarray:
-    """Run :class:`OneEuroFilter` causally over a recorded track ``(T, ...)``, restarting per valid run."""
-
-    def run_filter(run: np.ndarray, frames: slice) -> np.ndarray:
-        f = OneEuroFilter(min_cutoff_hz, beta, d_cutoff_hz)
-        return np.stack([f(sample, float(t)) for sample, t in zip(run, t_s[frames], strict=True)])
-
-    return map_valid_runs(x, valid, run_filter)
+    """Run :class:`OneEuroFilter` causally over a recorded track ``(T, ...)`` at times ``t_s`` (T,) s;
+    each element restarts where a valid run of it begins (``valid`` per frame, or per frame and item)."""
+    x, valid = _check_track(x, valid)
+    x = np.where(_per_element(valid, x), x, np.nan)
+    f = OneEuroFilter(min_cutoff_hz, beta, d_cutoff_hz)
+    return np.array([f(sample, float(t)) for sample, t in zip(x, t_s, strict=True)]).reshape(x.shape)
 
 
 @dataclass
@@ -240,7 +288,10 @@ class SmoothingConfig:
 
 
 def smooth(x: np.ndarray, valid: np.ndarray, t_s: np.ndarray, config: SmoothingConfig) -> np.ndarray:
-    """Smooth a constant-rate track ``(T, ...)`` (timestamps ``t_s`` (T,), s) as ``config`` says."""
+    """Smooth a constant-rate track ``(T, ...)`` (timestamps ``t_s`` (T,), s) as ``config`` says.
+
+    ``valid`` is per frame ``(T,)`` or per frame and item (a leading part of ``x``'s shape, e.g.
+    ``(T, 21)`` for landmarks ``(T, 21, 3)``)."""
     x, valid = _check_track(x, valid)
     t_s = np.asarray(t_s, dtype=np.float64)
     if t_s.shape != (x.shape[0],):
@@ -250,7 +301,7 @@ def smooth(x: np.ndarray, valid: np.ndarray, t_s: np.ndarray, config: SmoothingC
         bad = int(np.flatnonzero(dt_s <= 0.0)[0])
         raise ValueError(f"t_s must increase strictly: t_s[{bad + 1}]={t_s[bad + 1]} after {t_s[bad]}")
     if config.method == "none":
-        return np.where(valid.reshape((-1,) + (1,) * (x.ndim - 1)), x, np.nan)
+        return np.where(_per_element(valid, x), x, np.nan)
     if config.method == "ema":
         return ema(x, valid, config.ema_alpha)
     if config.method == "one_euro":
@@ -258,7 +309,7 @@ def smooth(x: np.ndarray, valid: np.ndarray, t_s: np.ndarray, config: SmoothingC
             x, valid, t_s, config.one_euro_min_cutoff_hz, config.one_euro_beta, config.one_euro_d_cutoff_hz
         )
     if len(t_s) < 2:
-        return np.where(valid.reshape((-1,) + (1,) * (x.ndim - 1)), x, np.nan)
+        return np.where(_per_element(valid, x), x, np.nan)
     return zero_lag_smooth(x, valid, 1.0 / float(np.median(dt_s)), config.cutoff_hz)
 
 

@@ -12,8 +12,10 @@ trustworthy, and smoothing in 3-D also removes depth noise. The functions here a
 :mod:`~lerobot_handshadow.convert.filters` are generic over ``(T, ...)``, so they work on
 ``uv_px`` just as well (the paper's 2-D pixel EMA is ``filters.ema(uv_px, valid, 0.8)``).
 
-Validity is per frame (``valid``) and per element: a NaN element inside a valid frame (e.g. one
-landmark without depth) is bridged on its own when its own gap is short enough.
+Validity is per frame (``valid`` (T,)) or per frame and item (e.g. ``(T, 21)`` for landmarks), and
+per element: a NaN element inside a valid frame (e.g. one landmark without depth) is bridged on its
+own when its own gap is short enough. Every element's gaps are found and filled at once (array
+operations over all elements, no loop over landmarks).
 """
 
 from __future__ import annotations
@@ -22,8 +24,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-
-from lerobot_handshadow.convert.filters import valid_runs
 
 InterpolationMethod = Literal["linear", "hermite"]
 
@@ -44,41 +44,41 @@ class GapBridgingConfig:
             raise ValueError(f"GapBridgingConfig.method must be 'linear' or 'hermite', got {self.method!r}")
 
 
-def _fill_pattern(
+def _fill_short_gaps(
     t_s: np.ndarray, x: np.ndarray, known: np.ndarray, period_s: float, config: GapBridgingConfig
 ) -> np.ndarray:
-    """Fill the short interior gaps of ``x`` ``(T, N)`` whose columns share the mask ``known`` ``(T,)``."""
+    """Fill the short interior gaps of every column of ``x`` ``(T, N)`` (``known`` ``(T, N)`` marks its
+    usable samples), all columns at once. Returns ``x`` with NaN wherever a sample stays missing."""
     T = len(t_s)
-    fill = np.zeros(T, dtype=bool)
-    for start, stop in valid_runs(~known):
-        if start == 0 or stop == T:
-            continue
-        if t_s[stop] - t_s[start - 1] - period_s <= config.max_gap_s + 1e-9 * period_s:
-            fill[start:stop] = True
-    out = np.where(known[:, None], x, np.nan)
-    if not fill.any():
+    out = np.where(known, x, np.nan)
+    index = np.arange(T)[:, None]
+    prev = np.maximum.accumulate(np.where(known, index, -1), axis=0)
+    nxt = np.minimum.accumulate(np.where(known, index, T)[::-1], axis=0)[::-1]
+    interior = ~known & (prev >= 0) & (nxt < T)
+    rows, cols = np.nonzero(interior)
+    prev, nxt = prev[rows, cols], nxt[rows, cols]
+    short = t_s[nxt] - t_s[prev] - period_s <= config.max_gap_s + 1e-9 * period_s
+    rows, cols, prev, nxt = rows[short], cols[short], prev[short], nxt[short]
+    if len(rows) == 0:
         return out
-    index = np.arange(T)
-    prev = np.maximum.accumulate(np.where(known, index, 0))[fill]
-    nxt = np.minimum.accumulate(np.where(known, index, T - 1)[::-1])[::-1][fill]
     h_s = t_s[nxt] - t_s[prev]
-    w = ((t_s[fill] - t_s[prev]) / h_s)[:, None]
-    x0, x1 = x[prev], x[nxt]
+    w = (t_s[rows] - t_s[prev]) / h_s
+    x0, x1 = x[prev, cols], x[nxt, cols]
     if config.method == "linear":
-        out[fill] = (1.0 - w) * x0 + w * x1
+        out[rows, cols] = (1.0 - w) * x0 + w * x1
         return out
-    secant = (x1 - x0) / h_s[:, None]
+    secant = (x1 - x0) / h_s
     before = np.maximum(prev - 1, 0)
     after = np.minimum(nxt + 1, T - 1)
-    has_before = ((prev > 0) & known[before])[:, None]
-    has_after = ((nxt < T - 1) & known[after])[:, None]
+    has_before = (prev > 0) & known[before, cols]
+    has_after = (nxt < T - 1) & known[after, cols]
     with np.errstate(invalid="ignore", divide="ignore"):
-        m0 = np.where(has_before, (x0 - x[before]) / (t_s[prev] - t_s[before])[:, None], secant)
-        m1 = np.where(has_after, (x[after] - x1) / (t_s[after] - t_s[nxt])[:, None], secant)
+        m0 = np.where(has_before, (x0 - x[before, cols]) / (t_s[prev] - t_s[before]), secant)
+        m1 = np.where(has_after, (x[after, cols] - x1) / (t_s[after] - t_s[nxt]), secant)
     w2, w3 = w * w, w * w * w
-    hs = h_s[:, None]
-    out[fill] = (2 * w3 - 3 * w2 + 1) * x0 + (w3 - 2 * w2 + w) * hs * m0
-    out[fill] += (-2 * w3 + 3 * w2) * x1 + (w3 - w2) * hs * m1
+    filled = (2 * w3 - 3 * w2 + 1) * x0 + (w3 - 2 * w2 + w) * h_s * m0
+    filled += (-2 * w3 + 3 * w2) * x1 + (w3 - w2) * h_s * m1
+    out[rows, cols] = filled
     return out
 
 
@@ -91,36 +91,35 @@ def bridge_gaps(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate short interior gaps of ``x`` ``(T, ...)`` sampled at ``t_s`` ``(T,)`` seconds.
 
-    Returns ``(x_bridged, bridged)``: ``x_bridged`` has ``x``'s shape and unit, NaN wherever a
-    sample stays missing (every frame that was invalid and is not bridged is all NaN);
-    ``bridged`` ``(T,)`` bool marks the frames that were invalid and are now filled. The new
-    per-frame validity is ``valid | bridged``.
+    ``valid`` is per frame ``(T,)``, or per frame and item: a leading part of ``x``'s shape, e.g.
+    ``(T, 21)`` for landmarks ``(T, 21, 3)``, where each landmark's gaps are its own. Returns
+    ``(x_bridged, bridged)``: ``x_bridged`` has ``x``'s shape and unit, NaN wherever a sample stays
+    missing (every item that was invalid and is not bridged is all NaN); ``bridged`` (``valid``'s
+    shape) marks the invalid frames (items) that are now complete. The new validity is
+    ``valid | bridged``.
     """
     config = GapBridgingConfig(max_gap_s, method)
     x = np.asarray(x, dtype=np.float64)
     t_s = np.asarray(t_s, dtype=np.float64)
     valid = np.asarray(valid, dtype=bool)
     T = x.shape[0] if x.ndim else 0
-    if x.ndim == 0 or t_s.shape != (T,) or valid.shape != (T,):
+    if x.ndim == 0 or t_s.shape != (T,) or valid.ndim == 0 or valid.shape != x.shape[: valid.ndim]:
         raise ValueError(
-            f"bridge_gaps needs x (T, ...), t_s (T,) and valid (T,): got x {x.shape}, "
-            f"t_s {t_s.shape}, valid {valid.shape}"
+            f"bridge_gaps needs x (T, ...), t_s (T,) and valid (T,) or a leading part of x's shape: got x "
+            f"{x.shape}, t_s {t_s.shape}, valid {valid.shape}"
         )
     if T > 1 and np.any(np.diff(t_s) <= 0.0):
         bad = int(np.flatnonzero(np.diff(t_s) <= 0.0)[0])
         raise ValueError(f"t_s must increase strictly: t_s[{bad + 1}]={t_s[bad + 1]} after {t_s[bad]}")
+    item_shape = x.shape[: valid.ndim]
     flat = x.reshape(T, -1)
-    out = np.full_like(flat, np.nan)
     if T == 0 or flat.shape[1] == 0:
-        return out.reshape(x.shape), np.zeros(T, dtype=bool)
+        return np.full_like(x, np.nan), np.zeros(item_shape, dtype=bool)
     period_s = float(np.median(np.diff(t_s))) if T > 1 else 0.0
-    known = valid[:, None] & np.isfinite(flat)
-    patterns, inverse = np.unique(known, axis=1, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    for group in range(patterns.shape[1]):
-        cols = np.flatnonzero(inverse == group)
-        out[:, cols] = _fill_pattern(t_s, flat[:, cols], patterns[:, group], period_s, config)
-    complete = np.isfinite(out).all(axis=1)
+    per_element = valid.reshape(item_shape + (1,) * (x.ndim - valid.ndim))
+    known = (per_element & np.isfinite(x)).reshape(T, -1)
+    out = _fill_short_gaps(t_s, flat, known, period_s, config).reshape(x.shape)
+    complete = np.isfinite(out).reshape((*item_shape, -1)).all(axis=-1)
     bridged = ~valid & complete
     out[~valid & ~complete] = np.nan
-    return out.reshape(x.shape), bridged
+    return out, bridged

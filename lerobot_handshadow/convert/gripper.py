@@ -12,6 +12,10 @@ then clamped to ``[min_rad, max_rad]``. Fallbacks per frame: tips (4, 8) → knu
 index DIP 7) → hold the last output → mid-open ``(min_rad + max_rad) / 2`` before any valid angle.
 When tracking is lost the gripper holds; it never opens by itself. Angles are the gripper joint's
 radians (``so101.joints_to_action`` maps them to follower units).
+
+Offline, a whole track is done at once: :func:`opening_angles` (φ of every frame) then
+:func:`gripper_angles` (mapping, hysteresis and hold as array operations); :class:`GripperEstimator`
+is the same frame by frame for streaming use.
 """
 
 from __future__ import annotations
@@ -82,27 +86,62 @@ class GripperEstimate:
     """The measured, clamped opening angle this frame (None when held / default)."""
 
 
+def opening_angles(
+    p_m: np.ndarray, valid: np.ndarray, config: GripperConfig = GripperConfig()
+) -> tuple[np.ndarray, np.ndarray]:
+    """``φ`` of every frame of a track: landmarks ``p_m`` (T, 21, 3) in any metric frame with ``valid``
+    (T, 21) (a non-finite landmark counts as missing).
+
+    Returns ``phi_rad`` (T,), clamped to ``[0, φ_max]``, NaN where neither the tips nor the knuckles
+    (nor both MCPs) give an angle, and ``from_tips`` (T,) bool (else from the knuckles).
+    """
+    p_m, valid = np.asarray(p_m, dtype=np.float64), np.asarray(valid, dtype=bool)
+    if p_m.ndim != 3 or p_m.shape[1:] != (NUM_LANDMARKS, 3) or valid.shape != p_m.shape[:2]:
+        raise ValueError(
+            f"expected landmarks (T, 21, 3) and valid (T, 21), got {p_m.shape} and {valid.shape}"
+        )
+    valid = valid & np.isfinite(p_m).all(axis=2)
+    c = 0.5 * (p_m[:, THUMB_MCP] + p_m[:, INDEX_MCP])
+    has_vertex = valid[:, THUMB_MCP] & valid[:, INDEX_MCP]
+    phi = np.full(len(p_m), np.nan)
+    from_tips = np.zeros(len(p_m), dtype=bool)
+    for a, b, tips in ((THUMB_TIP, INDEX_TIP, True), (THUMB_IP, INDEX_DIP, False)):
+        u, v = p_m[:, a] - c, p_m[:, b] - c
+        nu, nv = np.sqrt(np.vecdot(u, u)), np.sqrt(np.vecdot(v, v))  # as `u @ u` on one frame
+        with np.errstate(divide="ignore", invalid="ignore"):
+            angle = np.arccos(np.clip(np.vecdot(u, v) / (nu * nv), -1.0, 1.0))
+        use = np.isnan(phi) & has_vertex & valid[:, a] & valid[:, b]
+        use &= np.minimum(nu, nv) >= config.min_vector_m
+        phi[use] = np.minimum(np.maximum(angle[use], 0.0), config.phi_max_rad)
+        from_tips |= use & tips
+    return phi, from_tips
+
+
 def opening_angle(p_m: np.ndarray, valid: np.ndarray, config: GripperConfig = GripperConfig()) -> tuple[
     float, GripperSource
 ] | None:
     """``φ`` (rad, clamped to ``[0, φ_max]``) from tips, else knuckles, with its source; None when
     neither pair (nor both MCPs) is valid. ``p_m`` (21, 3) in any metric frame."""
+    p_m, valid = np.asarray(p_m, dtype=np.float64), np.asarray(valid, dtype=bool)
     if p_m.shape != (NUM_LANDMARKS, 3) or valid.shape != (NUM_LANDMARKS,):
         raise ValueError(f"expected landmarks (21, 3) and valid (21,), got {p_m.shape} and {valid.shape}")
-    if not (valid[THUMB_MCP] and valid[INDEX_MCP]):
+    phi, from_tips = opening_angles(p_m[None], valid[None], config)
+    if np.isnan(phi[0]):
         return None
-    c = 0.5 * (p_m[THUMB_MCP] + p_m[INDEX_MCP])
-    pairs = ((THUMB_TIP, INDEX_TIP, GripperSource.TIPS), (THUMB_IP, INDEX_DIP, GripperSource.KNUCKLES))
-    for a, b, source in pairs:
-        if not (valid[a] and valid[b]):
-            continue
-        u, v = p_m[a] - c, p_m[b] - c
-        nu, nv = math.sqrt(u @ u), math.sqrt(v @ v)
-        if min(nu, nv) < config.min_vector_m:
-            continue
-        phi = math.acos(max(-1.0, min(1.0, float(u @ v) / (nu * nv))))
-        return min(max(phi, 0.0), config.phi_max_rad), source
-    return None
+    return float(phi[0]), GripperSource.TIPS if from_tips[0] else GripperSource.KNUCKLES
+
+
+def _continuous_angle(phi: np.ndarray | float, config: GripperConfig) -> np.ndarray | float:
+    """The normal / offset mapping of ``φ``, clamped to ``[min_rad, max_rad]``."""
+    angle = phi + config.offset_rad if config.mode == "offset" else phi
+    return np.minimum(np.maximum(angle, config.min_rad), config.max_rad)
+
+
+def _binary_decision(phi: np.ndarray | float, config: GripperConfig) -> np.ndarray:
+    """Binary mode: 1 (open) above the hysteresis band, 0 (closed) below it, −1 (keep) inside."""
+    half = 0.5 * config.binary_hysteresis_rad
+    above, below = phi > config.binary_threshold_rad + half, phi < config.binary_threshold_rad - half
+    return np.where(above, 1, np.where(below, 0, -1))
 
 
 class GripperEstimator:
@@ -120,16 +159,13 @@ class GripperEstimator:
     def _map(self, phi: float) -> float:
         cfg = self.config
         if cfg.mode == "binary":
-            half = 0.5 * cfg.binary_hysteresis_rad
+            decision = int(_binary_decision(phi, cfg))
             if self._binary_open is None:
                 self._binary_open = phi >= cfg.binary_threshold_rad
-            elif self._binary_open and phi < cfg.binary_threshold_rad - half:
-                self._binary_open = False
-            elif not self._binary_open and phi > cfg.binary_threshold_rad + half:
-                self._binary_open = True
+            elif decision >= 0:
+                self._binary_open = bool(decision)
             return cfg.max_rad if self._binary_open else cfg.min_rad
-        angle = phi + cfg.offset_rad if cfg.mode == "offset" else phi
-        return min(max(angle, cfg.min_rad), cfg.max_rad)
+        return float(_continuous_angle(phi, cfg))
 
     def update(self, p_m: np.ndarray | None, valid: np.ndarray | None) -> GripperEstimate:
         """One frame: landmarks (21, 3) in a metric frame and their validity, or None when no hand."""
@@ -143,13 +179,37 @@ class GripperEstimator:
         return GripperEstimate(self.config.mid_open_rad, GripperSource.DEFAULT, None)
 
 
+def gripper_angles(phi_rad: np.ndarray, config: GripperConfig = GripperConfig()) -> np.ndarray:
+    """Gripper joint angles (T,) rad of a whole track of openings ``phi_rad`` (T,) (NaN: no measurement),
+    what :class:`GripperEstimator` gives frame by frame from a fresh state: the mode's mapping (binary:
+    with hysteresis, the first measurement opens at or above the threshold), the last output held
+    where ``φ`` is missing, mid-open before the first measurement."""
+    phi_rad = np.asarray(phi_rad, dtype=np.float64)
+    measured = np.isfinite(phi_rad)
+    index = np.arange(len(phi_rad))
+    if config.mode == "binary":
+        decision = np.where(measured, _binary_decision(phi_rad, config), -1)
+        if measured.any():
+            first = int(np.argmax(measured))
+            decision[first] = int(phi_rad[first] >= config.binary_threshold_rad)
+        last = np.maximum.accumulate(np.where(decision >= 0, index, -1))
+        mapped = np.where(decision[np.maximum(last, 0)] == 1, config.max_rad, config.min_rad)
+    else:
+        last = np.maximum.accumulate(np.where(measured, index, -1))
+        mapped = _continuous_angle(phi_rad[np.maximum(last, 0)], config)
+    return np.where(last >= 0, mapped, config.mid_open_rad)
+
+
 def estimate_gripper(
     p_m: np.ndarray, valid: np.ndarray, config: GripperConfig = GripperConfig()
 ) -> tuple[np.ndarray, list[GripperSource]]:
     """Whole recording: landmarks (T, 21, 3), validity (T, 21) → angles (T,) rad and sources."""
-    estimator = GripperEstimator(config)
-    estimates = [estimator.update(p, v) for p, v in zip(p_m, valid, strict=True)]
-    return np.array([e.angle_rad for e in estimates]), [e.source for e in estimates]
+    phi_rad, from_tips = opening_angles(p_m, valid, config)
+    measured = np.isfinite(phi_rad)
+    seen = np.maximum.accumulate(measured)
+    code = np.where(measured, np.where(from_tips, 0, 1), np.where(seen, 2, 3))
+    order = (GripperSource.TIPS, GripperSource.KNUCKLES, GripperSource.HOLD, GripperSource.DEFAULT)
+    return gripper_angles(phi_rad, config), [order[k] for k in code]
 
 
 def phi_for_angle(angle_rad: float, config: GripperConfig = GripperConfig()) -> float:

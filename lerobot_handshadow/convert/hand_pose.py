@@ -22,11 +22,14 @@ is 90° off for a hand posed like the gripper.
 
 The tool point is ``c + R_base_tool @ tool_offset_m``: the offset (tool frame, m) moves the target
 from the knuckles to the pinch point between thumb and index tips, where the gripper frame sits.
+
+:func:`hand_frames` / :func:`gripper_targets_from_landmarks` build the frames / targets of a whole
+track at once (the converter's path); the per-frame :func:`hand_frame` /
+:func:`gripper_target_from_landmarks` are the same computation on a track of one frame.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -73,6 +76,22 @@ class TargetPose:
     """``d`` came from wrist → centre because a fingertip was missing."""
 
 
+@dataclass(frozen=True)
+class TargetTrack:
+    """Gripper targets of every frame of a recording in the base frame; NaN where ``valid`` is False."""
+
+    T_base_tool: np.ndarray
+    """(T, 4, 4) requested ``gripper_frame_link`` poses (m)."""
+    center_base_m: np.ndarray
+    """(T, 3) MCP midpoints."""
+    R_base_hand: np.ndarray
+    """(T, 3, 3) hand frames [e1 e2 e3]."""
+    used_wrist_fallback: np.ndarray
+    """(T,) bool: ``d`` came from wrist → centre (meaningful where ``valid``)."""
+    valid: np.ndarray
+    """(T,) bool: the frame has a target."""
+
+
 def hand_tool_rotation(thumb_jaw: Literal["moving", "fixed"] = "moving") -> np.ndarray:
     """``R_hand_tool`` (3, 3) for the chosen thumb ↔ jaw correspondence."""
     if thumb_jaw == "moving":
@@ -82,14 +101,60 @@ def hand_tool_rotation(thumb_jaw: Literal["moving", "fixed"] = "moving") -> np.n
     raise ValueError(f"HandPoseConfig.thumb_jaw must be 'moving' or 'fixed', got {thumb_jaw!r}")
 
 
-def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
-    n = math.sqrt(float(v @ v))
-    return (v / n if n > 0.0 else v), n
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit rows of ``v`` (T, 3) and their norms (T,); zero rows stay zero. ``np.vecdot`` is the same
+    dot product as ``v @ v`` on one row, so a batch and a single frame give identical bits."""
+    n = np.sqrt(np.vecdot(v, v))
+    return v / np.where(n > 0.0, n, 1.0)[:, None], n
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two 3-vectors (np.cross costs tens of µs on tiny inputs)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    """Cross products of the rows of (T, 3) arrays."""
+    return np.stack(
+        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+         a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]],
+        axis=1,
+    )
+
+
+def _one_hand(p_m: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One frame's landmarks (21, 3) and validity (21,) as a track of one frame."""
+    p_m, valid = np.asarray(p_m, dtype=np.float64), np.asarray(valid, dtype=bool)
+    if p_m.shape != (NUM_LANDMARKS, 3) or valid.shape != (NUM_LANDMARKS,):
+        raise ValueError(f"expected landmarks (21, 3) and valid (21,), got {p_m.shape} and {valid.shape}")
+    return p_m[None], valid[None]
+
+
+def hand_frames(
+    p_m: np.ndarray, valid: np.ndarray, config: HandPoseConfig = HandPoseConfig()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's hand frame for every frame of a track, landmarks ``p_m`` (T, 21, 3) in any frame
+    with ``valid`` (T, 21) (a non-finite landmark counts as missing).
+
+    Returns ``c`` (T, 3), ``R = [e1 e2 e3]`` (T, 3, 3), ``used_wrist_fallback`` (T,) and ``ok`` (T,):
+    False (and ``c``, ``R`` NaN) where the MCPs are missing or the frame is degenerate.
+    """
+    p_m, valid = np.asarray(p_m, dtype=np.float64), np.asarray(valid, dtype=bool)
+    if p_m.ndim != 3 or p_m.shape[1:] != (NUM_LANDMARKS, 3) or valid.shape != p_m.shape[:2]:
+        raise ValueError(
+            f"expected landmarks (T, 21, 3) and valid (T, 21), got {p_m.shape} and {valid.shape}"
+        )
+    valid = valid & np.isfinite(p_m).all(axis=2)
+    p2, p5 = p_m[:, THUMB_MCP], p_m[:, INDEX_MCP]
+    c = 0.5 * (p2 + p5)
+    e1, width = _unit(p5 - p2)
+    tips = valid[:, THUMB_TIP] & valid[:, INDEX_TIP]
+    u_thumb, _ = _unit(p_m[:, THUMB_TIP] - p2)
+    u_index, _ = _unit(p_m[:, INDEX_TIP] - p5)
+    d_tips, _ = _unit(u_thumb + u_index)
+    d_wrist, _ = _unit(c - p_m[:, WRIST])
+    e3, sin_angle = _unit(_cross(e1, np.where(tips[:, None], d_tips, d_wrist)))
+    e2 = _cross(e3, e1)
+    ok = valid[:, THUMB_MCP] & valid[:, INDEX_MCP] & (tips | valid[:, WRIST])
+    ok &= (width >= config.min_mcp_distance_m) & (sin_angle >= config.min_sin_angle)
+    R = np.stack([e1, e2, e3], axis=2)
+    c[~ok], R[~ok] = np.nan, np.nan
+    return c, R, ~tips, ok
 
 
 def hand_frame(
@@ -97,29 +162,24 @@ def hand_frame(
 ) -> tuple[np.ndarray, np.ndarray, bool] | None:
     """The paper's hand frame from landmarks ``p_m`` (21, 3) in any frame: ``(c, R = [e1 e2 e3],
     used_wrist_fallback)``, or None when the MCPs are missing or the frame is degenerate."""
-    if p_m.shape != (NUM_LANDMARKS, 3) or valid.shape != (NUM_LANDMARKS,):
-        raise ValueError(f"expected landmarks (21, 3) and valid (21,), got {p_m.shape} and {valid.shape}")
-    if not (valid[THUMB_MCP] and valid[INDEX_MCP]):
-        return None
-    p2, p5 = p_m[THUMB_MCP], p_m[INDEX_MCP]
-    c = 0.5 * (p2 + p5)
-    e1, width = _unit(p5 - p2)
-    if width < config.min_mcp_distance_m:
-        return None
-    fallback = not (valid[THUMB_TIP] and valid[INDEX_TIP])
-    if not fallback:
-        u_thumb, _ = _unit(p_m[THUMB_TIP] - p2)
-        u_index, _ = _unit(p_m[INDEX_TIP] - p5)
-        d, _ = _unit(u_thumb + u_index)
-    elif valid[WRIST]:
-        d, _ = _unit(c - p_m[WRIST])
-    else:
-        return None
-    e3, sin_angle = _unit(_cross(e1, d))
-    if sin_angle < config.min_sin_angle:
-        return None
-    e2 = _cross(e3, e1)
-    return c, np.stack([e1, e2, e3], axis=1), fallback
+    c, R, fallback, ok = hand_frames(*_one_hand(p_m, valid), config)
+    return (c[0], R[0], bool(fallback[0])) if ok[0] else None
+
+
+def gripper_targets_from_landmarks(
+    p_base_m: np.ndarray, valid: np.ndarray, config: HandPoseConfig = HandPoseConfig()
+) -> TargetTrack:
+    """Requested ``gripper_frame_link`` pose of every frame of a track (landmarks (T, 21, 3) in the
+    base frame, m, with ``valid`` (T, 21)); frames without a target (thumb/index MCP missing,
+    degenerate hand) are NaN and not ``valid``."""
+    c, R_base_hand, fallback, ok = hand_frames(p_base_m, valid, config)
+    R_base_tool = R_base_hand @ hand_tool_rotation(config.thumb_jaw)
+    T = np.full((len(ok), 4, 4), np.nan)
+    T[ok] = np.eye(4)
+    T[ok, :3, :3] = R_base_tool[ok]
+    T[ok, :3, 3] = c[ok] + R_base_tool[ok] @ np.asarray(config.tool_offset_m, dtype=np.float64)
+    return TargetTrack(T_base_tool=T, center_base_m=c, R_base_hand=R_base_hand, used_wrist_fallback=fallback,
+                       valid=ok)
 
 
 def gripper_target_from_landmarks(
@@ -127,12 +187,10 @@ def gripper_target_from_landmarks(
 ) -> TargetPose | None:
     """Requested ``gripper_frame_link`` pose for one hand (landmarks (21, 3) in the base frame, m),
     or None when no target can be built (thumb/index MCP missing, degenerate hand)."""
-    frame = hand_frame(p_base_m, valid, config)
-    if frame is None:
+    track = gripper_targets_from_landmarks(*_one_hand(p_base_m, valid), config)
+    if not track.valid[0]:
         return None
-    c, R_base_hand, fallback = frame
-    R_base_tool = R_base_hand @ hand_tool_rotation(config.thumb_jaw)
-    T = np.eye(4)
-    T[:3, :3] = R_base_tool
-    T[:3, 3] = c + R_base_tool @ np.asarray(config.tool_offset_m, dtype=np.float64)
-    return TargetPose(T_base_tool=T, center_base_m=c, R_base_hand=R_base_hand, used_wrist_fallback=fallback)
+    return TargetPose(
+        T_base_tool=track.T_base_tool[0], center_base_m=track.center_base_m[0],
+        R_base_hand=track.R_base_hand[0], used_wrist_fallback=bool(track.used_wrist_fallback[0]),
+    )

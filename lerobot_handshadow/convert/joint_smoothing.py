@@ -52,9 +52,10 @@ class JointSmoothingConfig:
 def _rate_limit(x: np.ndarray, max_step: np.ndarray) -> np.ndarray:
     """Causal rate limiter along axis 0: ``y_t = y_{t−1} + clip(x_t − y_{t−1}, ±max_step)``."""
     y = np.empty_like(x)
-    y[0] = x[0]
-    for t in range(1, len(x)):
-        y[t] = y[t - 1] + np.clip(x[t] - y[t - 1], -max_step, max_step)
+    y[0] = y_t = x[0]
+    low = -max_step
+    for t in range(1, len(x)):  # np.minimum/maximum: np.clip costs several µs per call on 6 values
+        y[t] = y_t = y_t + np.minimum(np.maximum(x[t] - y_t, low), max_step)
     return y
 
 
