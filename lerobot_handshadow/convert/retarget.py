@@ -14,15 +14,15 @@ import numpy as np
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.filters import smooth
 from lerobot_handshadow.convert.gaps import bridge_gaps
-from lerobot_handshadow.convert.gripper import GripperEstimator
-from lerobot_handshadow.convert.hand_pose import gripper_target_from_landmarks
+from lerobot_handshadow.convert.gripper import gripper_angles, opening_angles
+from lerobot_handshadow.convert.hand_pose import gripper_targets_from_landmarks
 from lerobot_handshadow.convert.joint_smoothing import smooth_joints
 from lerobot_handshadow.convert.observe import HandObservations
 from lerobot_handshadow.convert.trajectory import Trajectory
 from lerobot_handshadow.robot.ik import solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain
 from lerobot_handshadow.robot.so101 import ActionUnits, joints_to_action
-from lerobot_handshadow.types import NUM_LANDMARKS, RigidTransform
+from lerobot_handshadow.types import RigidTransform
 
 MIN_LANDMARK_FRACTION = 0.5
 """A bridged frame needs at least this fraction of landmarks, like a detected one (the paper's rule)."""
@@ -31,21 +31,16 @@ MIN_LANDMARK_FRACTION = 0.5
 def bridge_and_smooth_landmarks(
     obs: HandObservations, config: ConvertConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per landmark: bridge short gaps, then smooth, in the camera frame.
+    """Per landmark: bridge short gaps, then smooth, in the camera frame (all landmarks at once).
 
     Returns ``p_cam_m`` (T, 21, 3), ``landmark_ok`` (T, 21) and ``bridged`` (T,) (frames without
     an accepted hand that now have one).
     """
     valid = obs.landmark_valid & obs.hand_accepted[:, None]
-    p_cam = np.full_like(obs.p_cam_m, np.nan)
-    ok = np.zeros_like(valid)
     bridging = config.gaps.bridging
-    for j in range(NUM_LANDMARKS):
-        x_j, filled_j = bridge_gaps(
-            obs.t_s, obs.p_cam_m[:, j], valid[:, j], bridging.max_gap_s, bridging.method
-        )
-        ok[:, j] = valid[:, j] | filled_j
-        p_cam[:, j] = smooth(x_j, ok[:, j], obs.t_s, config.landmark_smoothing)
+    x, filled = bridge_gaps(obs.t_s, obs.p_cam_m, valid, bridging.max_gap_s, bridging.method)
+    ok = valid | filled
+    p_cam = smooth(x, ok, obs.t_s, config.landmark_smoothing)
     bridged = ~obs.hand_accepted & (ok.mean(axis=1) >= MIN_LANDMARK_FRACTION)
     ok &= (obs.hand_accepted | bridged)[:, None]
     p_cam[~ok] = np.nan
@@ -75,22 +70,12 @@ def retarget(
     obs: HandObservations, config: ConvertConfig, chain: SerialChain, cam_to_base: RigidTransform, fps: float
 ) -> Trajectory:
     """Turn one recording's hand observations into a Trajectory with follower actions."""
-    n = len(obs.t_s)
     p_cam, ok, bridged = bridge_and_smooth_landmarks(obs, config)
     p_base = cam_to_base.apply(p_cam)
-
-    T_target = np.full((n, 4, 4), np.nan)
-    target_valid = np.zeros(n, dtype=bool)
-    gripper_raw = np.full(n, np.nan)
-    estimator = GripperEstimator(config.gripper)
-    for t in range(n):
-        has_hand = bool(ok[t].any())
-        target = gripper_target_from_landmarks(p_base[t], ok[t], config.hand_pose) if has_hand else None
-        if target is not None:
-            T_target[t], target_valid[t] = target.T_base_tool, True
-        estimate = estimator.update(p_base[t] if has_hand else None, ok[t] if has_hand else None)
-        gripper_raw[t] = estimate.angle_rad
-
+    targets = gripper_targets_from_landmarks(p_base, ok, config.hand_pose)
+    T_target, target_valid = targets.T_base_tool, targets.valid
+    phi_rad, _ = opening_angles(p_base, ok, config.gripper)
+    gripper_raw = gripper_angles(phi_rad, config.gripper)
     ik = solve_ik_trajectory(chain, T_target, target_valid, np.zeros(chain.n_joints), config.ik)
     q6_raw = np.concatenate([ik.q_rad, gripper_raw[:, None]], axis=1)
     q6_raw[~target_valid] = np.nan
