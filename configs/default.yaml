@@ -114,7 +114,11 @@ observe:
   warmup_frames: 3
 output:
   camera_key: egocentric
+  crf: 23
   depth_video: false
+  encoder_queue_frames: 60
+  encoder_threads: 1
+  preset: veryfast
   sim_camera:
     distance_m: 0.7
     far_m: 5.0
@@ -129,9 +133,8 @@ output:
     width: 320
     yaw_deg: 30.0
   sim_view: false
-  streaming_encoding: true
   units: degrees
-  vcodec: libsvtav1
+  vcodec: h264
 selection:
   follow: right
   max_jump: 1.5

@@ -116,9 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         build_parser().error("--landmarks goes with exactly one --bag recording")
 
     import draccus
-    from lerobot.utils.constants import HF_LEROBOT_HOME
 
     from lerobot_handshadow.convert.config import load_config
+    from lerobot_handshadow.convert.dataset_writer import default_root
     from lerobot_handshadow.convert.pipeline import convert_recordings
     from lerobot_handshadow.convert.quality import format_table
 
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             config.fps = args.fps
         if args.depth_video:
             config.output.depth_video = True
-        root = args.root or HF_LEROBOT_HOME / args.repo_id
+        root = args.root or default_root(args.repo_id)
         with tempfile.TemporaryDirectory(prefix="handshadow-sample-") as tmp:
             if args.sample:
                 from lerobot_handshadow.convert.sample import SampleConfig, write_sample_recording

@@ -37,7 +37,8 @@ class GapPolicyConfig:
     bridging: GapBridgingConfig = field(default_factory=GapBridgingConfig)
     """Interior gaps up to ``max_gap_s`` are interpolated in 3-D (camera frame) and marked bridged."""
     trim_ends: bool = True
-    """Drop leading and trailing frames before the first / after the last valid target."""
+    """Drop the frames before the first and after the last frame with an accepted hand (frames in
+    between without a gripper target hold the nearest action)."""
     # Longer interior gaps always hold the last action (the arm waits; nothing is invented).
 
 
@@ -56,10 +57,29 @@ class OutputConfig:
     ``observation.images.sim`` (PyBullet, ≈ 0.1 s/frame)."""
     sim_camera: SimCameraConfig = field(default_factory=SimCameraConfig)
     """Size and viewpoint of the simulated view."""
-    vcodec: str = "libsvtav1"
-    """Video codec for LeRobot's encoder (``libsvtav1`` = LeRobot's default AV1, ``h264``, ...)."""
-    streaming_encoding: bool = True
-    """Encode video while frames are added (LeRobot's streaming encoder) instead of via PNG files."""
+    vcodec: str = "h264"
+    """Video codec of LeRobot's encoder: ``h264`` (default), ``libsvtav1`` (lerobot-record's AV1),
+    ``hevc``, ... The converter encodes on one core while MediaPipe detects on the other; x264 at
+    ``veryfast`` keeps pace with detection at about LeRobot's AV1 file size, SVT-AV1 does not."""
+    crf: int | None = 23
+    """Codec quality (lower = better, bigger files); ``None``: LeRobot's default (30)."""
+    preset: str | None = "veryfast"
+    """Codec speed preset, e.g. ``"veryfast"`` (h264) or ``"12"`` (libsvtav1, 0–13); ``None``: LeRobot's
+    default (12 for libsvtav1, the codec's own otherwise)."""
+    encoder_threads: int | None = 1
+    """Threads of the video encoder; ``None`` lets the codec use all cores (and starve detection)."""
+    encoder_queue_frames: int = 60
+    """Frames LeRobot's streaming encoder may buffer. LeRobot drops a frame when this queue stays
+    full for 0.1 s; the converter then fails rather than write a video that misses frames."""
+
+    def encoder_options(self) -> dict[str, str | int]:
+        """Keyword arguments of LeRobot's ``RGBEncoderConfig`` (GOP size and pixel format: LeRobot's)."""
+        options: dict[str, str | int] = {"vcodec": self.vcodec}
+        if self.crf is not None:
+            options["crf"] = self.crf
+        if self.preset is not None:
+            options["preset"] = int(self.preset) if self.preset.isdigit() else self.preset
+        return options
 
 
 @dataclass

@@ -11,7 +11,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from lerobot.utils.feature_utils import hw_to_dataset_features
 
 from lerobot_handshadow.convert.config import OutputConfig
 from lerobot_handshadow.robot.so101 import ACTION_NAMES
@@ -26,12 +25,22 @@ HANDSHADOW_META = Path("meta") / "handshadow"
 """Our extra files inside the dataset: quality report, plots, per-frame trajectories, config."""
 
 
+def default_root(repo_id: str) -> Path:
+    """Where LeRobot keeps dataset ``repo_id`` locally, ``$HF_LEROBOT_HOME/<repo_id>``
+    (``lerobot.utils.constants.HF_LEROBOT_HOME``, which takes 2.6 s to import with torch)."""
+    from huggingface_hub.constants import HF_HOME
+
+    return Path(os.getenv("HF_LEROBOT_HOME", Path(HF_HOME) / "lerobot")).expanduser() / repo_id
+
+
 class OutputError(RuntimeError):
     """The dataset root cannot be written (exists without --overwrite, not writable, ...)."""
 
 
 def dataset_features(height: int, width: int, output: OutputConfig) -> dict[str, dict]:
     """Feature spec built the way lerobot-record builds it from the follower's hardware features."""
+    from lerobot.utils.feature_utils import hw_to_dataset_features  # imports torch: only where needed
+
     joints: dict[str, type | tuple] = dict.fromkeys(ACTION_NAMES, float)
     cameras: dict[str, type | tuple] = {output.camera_key: (height, width, 3)}
     if output.depth_video:
@@ -68,11 +77,12 @@ def check_root(root: Path, overwrite: bool) -> None:
 def atomic_dataset_root(root: Path, overwrite: bool) -> Iterator[Path]:
     """Yield a fresh temporary path beside ``root``; on success move it to ``root``.
 
-    On any exception (or Ctrl-C) the temporary folder is deleted and an existing ``root`` is
-    left exactly as it was. With ``overwrite`` an existing ``root`` is replaced only after the
-    new dataset is complete.
+    On any exception (or Ctrl-C) the temporary folder (and any parent folder made for it) is
+    deleted and an existing ``root`` is left exactly as it was. With ``overwrite`` an existing
+    ``root`` is replaced only after the new dataset is complete.
     """
     check_root(root, overwrite)
+    created = [folder for folder in (root.parent, *root.parent.parents) if not folder.exists()]
     root.parent.mkdir(parents=True, exist_ok=True)
     token = uuid.uuid4().hex[:8]
     staging = root.parent / f".{root.name}.partial-{token}"
@@ -87,6 +97,9 @@ def atomic_dataset_root(root: Path, overwrite: bool) -> Iterator[Path]:
         shutil.rmtree(old, ignore_errors=True)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
+        for folder in created:  # the parent folders this call made, innermost first, if still empty
+            with contextlib.suppress(OSError):
+                folder.rmdir()
         raise
 
 

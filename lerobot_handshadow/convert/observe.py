@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -141,11 +141,13 @@ def observe_hand(
     fps: float,
     progress: bool = True,
     config: ObserveConfig | None = None,
+    on_frame: Callable[[int, bool], None] | None = None,
 ) -> HandObservations:
     """Detect, select and deproject the followed hand in every timeline frame of ``recording``.
 
     ``detector``: one detector, or several independent instances of the same kind (fresh, VIDEO
-    mode) to run in parallel on interleaved chunks of the timeline.
+    mode) to run in parallel on interleaved chunks of the timeline. ``on_frame(index, accepted)``
+    is called after each frame, in timeline order (e.g. :meth:`FrameGate.observe`).
     """
     config = config or ObserveConfig()
     detectors = [detector] if isinstance(detector, HandDetector) else list(detector)
@@ -177,6 +179,8 @@ def observe_hand(
             strict=True,
         ):
             columns[key].append(value)
+        if on_frame is not None:
+            on_frame(frame.index, accepted)
     if not columns["t"]:
         raise ValueError(f"{recording.path}: the recording has no frames on its timeline")
     report = recording.last_report
