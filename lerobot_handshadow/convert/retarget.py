@@ -3,7 +3,7 @@
 Order (each step one stage module): bridge short gaps and smooth each landmark in 3-D in the
 camera frame → camera→base transform → gripper target pose per frame → IK (warm-started
 frame to frame) → gripper angle → joint-space smoothing and velocity limits → gap policy
-(long gaps hold the last action; leading/trailing frames without a target are trimmed) →
+(long gaps hold the last action; leading/trailing frames without an accepted hand are trimmed) →
 follower units.
 """
 
@@ -13,6 +13,7 @@ import numpy as np
 
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.filters import smooth
+from lerobot_handshadow.convert.frame_gate import episode_frames
 from lerobot_handshadow.convert.gaps import bridge_gaps
 from lerobot_handshadow.convert.gripper import gripper_angles, opening_angles
 from lerobot_handshadow.convert.hand_pose import gripper_targets_from_landmarks
@@ -47,23 +48,15 @@ def bridge_and_smooth_landmarks(
     return p_cam, ok, bridged
 
 
-def hold_and_trim(q6: np.ndarray, valid: np.ndarray, trim_ends: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Fill frames without a value by holding the last valid one (the first for leading frames).
-
-    Returns the filled (T, D) array and ``keep`` (T,): all frames, or with ``trim_ends`` only those
-    from the first to the last valid frame.
-    """
+def hold_last(q6: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Fill frames without a value (``valid`` False) by holding the last valid one (the first for
+    leading frames). ``q6`` (T, D); nothing to hold from when no frame is valid."""
     idx = np.flatnonzero(valid)
-    keep = np.zeros(len(valid), dtype=bool)
     if len(idx) == 0:
-        return q6, keep
+        return q6
     last = np.maximum.accumulate(np.where(valid, np.arange(len(valid)), -1))
     last[last < 0] = idx[0]
-    if trim_ends:
-        keep[idx[0] : idx[-1] + 1] = True
-    else:
-        keep[:] = True
-    return q6[last], keep
+    return q6[last]
 
 
 def retarget(
@@ -80,7 +73,8 @@ def retarget(
     q6_raw = np.concatenate([ik.q_rad, gripper_raw[:, None]], axis=1)
     q6_raw[~target_valid] = np.nan
     q6_smooth = smooth_joints(q6_raw, target_valid, fps, config.joint_smoothing)
-    q6, keep = hold_and_trim(q6_smooth, target_valid, config.gaps.trim_ends)
+    q6 = hold_last(q6_smooth, target_valid)
+    keep = episode_frames(obs.hand_accepted, config.gaps.trim_ends)
     action = joints_to_action(q6[:, :5], q6[:, 5], ActionUnits(config.output.units))
     return Trajectory(
         t_s=obs.t_s,
