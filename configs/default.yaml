@@ -114,11 +114,11 @@ observe:
   warmup_frames: 3
 output:
   camera_key: egocentric
-  crf: 23
+  crf: 26
   depth_video: false
   encoder_queue_frames: 60
   encoder_threads: 1
-  preset: veryfast
+  preset: ultrafast
   sim_camera:
     distance_m: 0.7
     far_m: 5.0

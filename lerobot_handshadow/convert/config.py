@@ -59,13 +59,15 @@ class OutputConfig:
     """Size and viewpoint of the simulated view."""
     vcodec: str = "h264"
     """Video codec of LeRobot's encoder: ``h264`` (default), ``libsvtav1`` (lerobot-record's AV1),
-    ``hevc``, ... The converter encodes on one core while MediaPipe detects on the other; x264 at
-    ``veryfast`` keeps pace with detection at about LeRobot's AV1 file size, SVT-AV1 does not."""
-    crf: int | None = 23
+    ``hevc``, ... The converter encodes on one core while MediaPipe detects on the other. On this
+    project's benchmark x264 ``ultrafast`` at crf 26 costs 8.8 ms/frame for the PSNR of LeRobot's AV1
+    (39.4 vs 40.1 dB) at 1.5× its bitrate; SVT-AV1 on one thread costs 25 ms/frame and cannot keep
+    pace with detection (README, Performance)."""
+    crf: int | None = 26
     """Codec quality (lower = better, bigger files); ``None``: LeRobot's default (30)."""
-    preset: str | None = "veryfast"
-    """Codec speed preset, e.g. ``"veryfast"`` (h264) or ``"12"`` (libsvtav1, 0–13); ``None``: LeRobot's
-    default (12 for libsvtav1, the codec's own otherwise)."""
+    preset: str | None = "ultrafast"
+    """Codec speed preset, e.g. ``"veryfast"`` (h264: 0.66× the bitrate, 1.6× the CPU) or ``"12"``
+    (libsvtav1, 0–13); ``None``: LeRobot's default (12 for libsvtav1, the codec's own otherwise)."""
     encoder_threads: int | None = 1
     """Threads of the video encoder; ``None`` lets the codec use all cores (and starve detection)."""
     encoder_queue_frames: int = 60

@@ -10,8 +10,9 @@ states (known only after the offline retargeting) into the episode buffer before
 
 from __future__ import annotations
 
+import contextlib
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -198,7 +199,8 @@ class EpisodeWriter:
         buffer = self._dataset.writer.episode_buffer
         buffer["action"] = list(action)
         buffer["observation.state"] = list(state)
-        self._dataset.save_episode()
+        with without_image_embedding(self._dataset):
+            self._dataset.save_episode()
 
     def _finalize(self, failed: bool) -> None:
         if self._dataset is None:
@@ -208,6 +210,33 @@ class EpisodeWriter:
                 self._dataset.clear_episode_buffer()
         finally:
             self._dataset.finalize()
+
+
+@contextlib.contextmanager
+def without_image_embedding(dataset: Any) -> Iterator[None]:
+    """Skip LeRobot's image-embedding pass in ``save_episode`` for a dataset without image features.
+
+    LeRobot 0.6's ``save_episode`` runs ``io_utils.embed_images`` over the episode table row by row
+    (``datasets.map``, not batched; 1–2 ms per frame here, the largest per-frame cost after detection
+    and encoding) to inline image files into the parquet. A dataset whose cameras are all videos has
+    no such files, and the pass returns the table unchanged.
+    """
+    import lerobot.datasets.dataset_writer as lerobot_writer
+
+    has_images = any(feature["dtype"] == "image" for feature in dataset.features.values())
+    if has_images or not hasattr(lerobot_writer, "embed_images"):
+        yield
+        return
+    original = lerobot_writer.embed_images
+    lerobot_writer.embed_images = _unchanged
+    try:
+        yield
+    finally:
+        lerobot_writer.embed_images = original
+
+
+def _unchanged(table: Any) -> Any:
+    return table
 
 
 def _span(indices: np.ndarray) -> str:
