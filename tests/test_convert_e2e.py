@@ -224,38 +224,45 @@ def test_existing_dataset_is_kept_without_overwrite_and_after_failures(
     assert (root / "precious.txt").read_text() == "earlier dataset"
 
 
-def test_interrupted_conversion_leaves_the_old_dataset(
-    converted_dataset, tmp_path: Path, monkeypatch
-) -> None:
+def test_interrupted_conversion_leaves_the_old_dataset(converted_dataset, tmp_path: Path) -> None:
     from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
 
     root = tmp_path / "ds"
     root.mkdir()
     (root / "precious.txt").write_text("earlier dataset")
 
-    def interrupt(self, *args, **kwargs) -> None:
-        raise KeyboardInterrupt
+    class CtrlC(ReplayDetector):  # Ctrl-C halfway through pass 1, while the writer streams the video
+        def detect(self, color_rgb: np.ndarray, t_s: float) -> list:
+            if t_s > 1.0:
+                raise KeyboardInterrupt
+            return super().detect(color_rgb, t_s)
 
-    def convert() -> None:
+    def convert(detector: ReplayDetector) -> None:
         convert_recordings(
-            [converted_dataset.bag],
-            "t/x",
-            root,
-            ConvertConfig(),
-            overwrite=True,
-            detector=ReplayDetector(converted_dataset.landmarks),
+            [converted_dataset.bag], "t/x", root, ConvertConfig(), overwrite=True, detector=detector,
             progress=False,
         )
 
-    monkeypatch.setattr(LeRobotDataset, "save_episode", interrupt)
     with pytest.raises(KeyboardInterrupt):
-        convert()
+        convert(CtrlC(converted_dataset.landmarks))
     assert sorted(p.name for p in root.iterdir()) == ["precious.txt"]
     assert _leftovers(tmp_path) == []
-    monkeypatch.undo()
-    convert()
+    convert(ReplayDetector(converted_dataset.landmarks))
     assert not (root / "precious.txt").exists() and (root / "meta" / "info.json").exists()
     assert _leftovers(tmp_path) == []
+
+
+def test_a_failing_writer_stops_the_conversion_and_leaves_nothing(
+    converted_dataset, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    config = tmp_path / "bad_codec.yaml"
+    config.write_text("output: {vcodec: no_such_codec}\n")
+    args = ["--bag", str(converted_dataset.bag), "--repo-id", "t/x", "--root", str(tmp_path / "out" / "ds"),
+            "--landmarks", str(converted_dataset.landmarks), "--config", str(config), "--no-progress"]
+    assert main(args) == 1
+    errors = " ".join(r.getMessage() for r in caplog.records if r.levelname == "ERROR")
+    assert "writing the dataset failed" in errors and "no_such_codec" in errors, errors
+    assert not (tmp_path / "out").exists() and _leftovers(tmp_path) == []
 
 
 def test_cli_replays_landmarks_with_the_paper_config(converted_dataset, tmp_path: Path, capsys) -> None:

@@ -1,6 +1,7 @@
 """Pass 1 over a recording: detect the followed hand and lift its landmarks to 3-D (camera frame).
 
-Streaming: frames are decoded in a background thread, only per-frame landmark arrays are kept
+Streaming: frames are decoded in one background thread and detected in another, while this
+thread selects, aligns and deprojects the previous frame; only per-frame landmark arrays are kept
 (≈ 1 kB/frame), so memory stays flat in recording length. Depth is aligned to the colour image
 only in a window around the detected hand, which is all the deprojection needs.
 
@@ -100,10 +101,14 @@ def _detect_chunk(
 def detect_frames(
     frames: Iterator[RGBDFrame], detectors: Sequence[HandDetector], config: ObserveConfig
 ) -> Iterator[tuple[RGBDFrame, list[HandDetection]]]:
-    """``(frame, detections)`` in timeline order; several detectors work on interleaved chunks."""
+    """``(frame, detections)`` in timeline order, detected in a background thread (so that the
+    caller's per-frame work overlaps the next detection); several detectors work on interleaved
+    chunks."""
     if len(detectors) == 1:
-        for frame in frames:
-            yield frame, detectors[0].detect(frame.color_rgb, frame.t_s)
+        detector = detectors[0]
+        yield from prefetch(
+            ((frame, detector.detect(frame.color_rgb, frame.t_s)) for frame in frames), config.prefetch_frames
+        )
         return
     n = len(detectors)
     workers = [ThreadPoolExecutor(1, thread_name_prefix=f"handshadow-detect{i}") for i in range(n)]

@@ -1,8 +1,8 @@
 """Recordings → one LeRobotDataset, one episode per recording, written atomically.
 
-Per recording, pass 1 detects and deprojects the hand (``observe``) on the main thread while the
-:class:`EpisodeWriter` thread decodes the same recording again and streams the frames that will
-be in the episode (:class:`FrameGate`) into LeRobot's video encoder. The offline retargeting
+Per recording, pass 1 detects and deprojects the hand (``observe``) in this process while the
+:class:`EpisodeWriter` process decodes the same recording again and streams the frames that will
+be in the episode (``frame_gate``) into LeRobot's video encoder. The offline retargeting
 (``retarget``; zero-lag smoothing needs the whole track) then gives the actions, and the writer
 saves the episode with them while pass 1 of the next recording starts.
 """
@@ -14,6 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from lerobot_handshadow.convert import quality
 from lerobot_handshadow.convert.bag_reader import RealSenseRecording, open_recording
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config
@@ -21,7 +23,6 @@ from lerobot_handshadow.convert.dataset_writer import HANDSHADOW_META, atomic_da
 from lerobot_handshadow.convert.episode_writer import DatasetSpec, EpisodeWriter
 from lerobot_handshadow.convert.errors import ConversionError
 from lerobot_handshadow.convert.extrinsics import camera_to_base
-from lerobot_handshadow.convert.frame_gate import FrameGate
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
@@ -93,23 +94,24 @@ def _convert_episode(
     """One recording → one episode: pass 1 with the video streamed alongside, then the actions."""
     if config.output.sim_view:  # the simulated view needs the actions: write after retargeting
         trajectory = retarget_recording(recording, config, fps, chain, detector, progress)
-        written = writer.stream(recording.path, FrameGate.decided(trajectory.keep), fps, sim_of=trajectory)
+        sim_q = (trajectory.q_rad, trajectory.gripper_rad)
+        writer.stream(recording.path, fps, config.gaps.trim_ends, keep=trajectory.keep, sim_q=sim_q)
     else:
-        gate = FrameGate(config.gaps.trim_ends)
-        written = writer.stream(recording.path, gate, fps)
+        writer.stream(recording.path, fps, config.gaps.trim_ends)
 
         def on_frame(index: int, accepted: bool) -> None:
             writer.check()
-            gate.observe(index, accepted)
+            if accepted:
+                writer.observe(index)
 
         try:
             trajectory = retarget_recording(recording, config, fps, chain, detector, progress, on_frame)
         except BaseException:
-            gate.abort()
+            writer.abort()
             raise
-        finally:
-            gate.finish()
-    writer.save(trajectory, written)
+        writer.finish()
+    kept = np.flatnonzero(trajectory.keep)
+    writer.save(trajectory.action[kept], kept)
     return trajectory
 
 

@@ -21,8 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from lerobot.datasets import LeRobotDataset
-from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 
 from lerobot_handshadow.preview.panels import CameraModel
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, ActionUnits, action_to_joints
@@ -114,6 +112,9 @@ class DatasetSource(PreviewSource):
     """Episode ``episode`` of a LeRobotDataset: actions, colour (and depth) frames decoded by LeRobot."""
 
     def __init__(self, repo_id: str, root: Path | None, episode: int, camera_key: str = "egocentric") -> None:
+        from lerobot.datasets import LeRobotDataset  # imports torch: only for this source
+        from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
         where = f"dataset '{repo_id}'" + (f" at {root}" if root else "")
         if root is not None and not (root / "meta" / "info.json").is_file():
             raise FileNotFoundError(f"{where}: {root / 'meta' / 'info.json'} is missing (no LeRobotDataset)")
