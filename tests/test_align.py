@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lerobot_handshadow.convert.align import DepthAligner
+from lerobot_handshadow.convert.align import AlignConfig, DepthAligner
 from lerobot_handshadow.convert.bag_reader import open_recording
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.lens import (
@@ -249,3 +249,137 @@ def test_undistort_inverts_distort(model: str) -> None:
     assert np.abs(xd - x).max() > 1e-3, "the model distorts"
     xu, yu = undistort_normalized(intr, xd, yd)
     np.testing.assert_allclose(np.stack([xu, yu]), np.stack([x, y]), atol=1e-9)
+
+
+# --- Alignment in small windows around landmarks (what deprojection reads) -------------------------
+
+
+def _landmark_sets(rng: np.random.Generator, intr: Intrinsics) -> list[np.ndarray]:
+    """(21, 2) landmark sets: random ones over the whole image and a little beyond it, a hand-sized
+    cluster (overlapping windows), windows at each image border and corner, and NaN rows."""
+    w, h = intr.width, intr.height
+    spread = [np.column_stack([rng.uniform(-4, w + 3, 21), rng.uniform(-4, h + 3, 21)]) for _ in range(4)]
+    cluster = rng.normal([w / 2, h / 2], 25, (21, 2))
+    borders = np.array(
+        [[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1], [-2, 100], [w + 1, 200], [300, -2], [200, h + 1],
+         [-2.6, -2.6], [w + 2.4, h + 2.4], [1.5, 240.2], [320.4, h - 1.5], [-3, 50], [w + 2, 50]]
+    )  # the last two lie entirely outside the image for 5-px windows
+    edge = np.vstack([borders, rng.uniform([0, 0], [w, h], (7, 2))])
+    partly_missing = cluster.copy()
+    partly_missing[[0, 4, 8, 20]] = np.nan
+    return [*spread, cluster, edge, partly_missing]
+
+
+def _window_mask(uv_px: np.ndarray, window_px: int, shape: tuple[int, int]) -> np.ndarray:
+    """Colour pixels inside the windows, written out pixel by pixel (independent of the aligner)."""
+    mask = np.zeros(shape, dtype=bool)
+    half = window_px // 2
+    for u, v in uv_px:
+        if np.isfinite(u) and np.isfinite(v):
+            cu, cv = int(np.rint(u)), int(np.rint(v))
+            mask[max(cv - half, 0) : max(cv + half + 1, 0), max(cu - half, 0) : max(cu + half + 1, 0)] = True
+    return mask
+
+
+def _check_windows(aligner: DepthAligner, raw: np.ndarray, full: np.ndarray, window_px: int) -> int:
+    """align_windows equals the full frame inside every window and is 0 elsewhere, on many
+    landmark sets; the stack holds the same values. Returns how many window pixels had depth."""
+    with_depth = 0
+    for uv in _landmark_sets(np.random.default_rng(window_px), aligner.color_intr):
+        part = aligner.align_windows(raw, uv, window_px)
+        inside = _window_mask(uv, window_px, full.shape)
+        np.testing.assert_array_equal(part[inside], full[inside])
+        assert np.count_nonzero(part[~inside]) == 0
+        with_depth += np.count_nonzero(part[inside])
+        stack = aligner.align_window_stack(raw, uv, window_px)
+        half = window_px // 2
+        for i, (u, v) in enumerate(uv):
+            if not (np.isfinite(u) and np.isfinite(v)):
+                assert np.count_nonzero(stack[i]) == 0
+                continue
+            vv, uu = np.mgrid[-half : half + 1, -half : half + 1] + np.rint([v, u]).astype(int)[:, None, None]
+            in_image = (uu >= 0) & (uu < full.shape[1]) & (vv >= 0) & (vv < full.shape[0])
+            np.testing.assert_array_equal(stack[i][in_image], full[vv[in_image], uu[in_image]])
+            assert np.count_nonzero(stack[i][~in_image]) == 0
+    return with_depth
+
+
+@pytest.fixture(scope="module")
+def plane_alignment() -> tuple[DepthAligner, np.ndarray, np.ndarray]:
+    raw = TiltedPlane().depth_raw(HOLE)
+    aligner = DepthAligner(DEPTH, COLOR, DEPTH_TO_COLOR, UNITS_M)
+    return aligner, raw, aligner.align(raw)
+
+
+@pytest.mark.parametrize("window_px", [5, 1, 9])
+def test_window_alignment_equals_full_frame_on_a_tilted_plane_with_a_hole(
+    plane_alignment: tuple[DepthAligner, np.ndarray, np.ndarray], window_px: int
+) -> None:
+    aligner, raw, full = plane_alignment
+    assert _check_windows(aligner, raw, full, window_px) > 100
+
+
+def test_window_alignment_equals_full_frame_across_a_depth_discontinuity(
+    box_alignment: tuple[DepthAligner, np.ndarray, np.ndarray],
+) -> None:
+    aligner, raw, full = box_alignment
+    assert _check_windows(aligner, raw, full, 5) > 100
+    # Windows straddling the box edge see both surfaces, as the full frame does.
+    box, wall = (full > 0) & (full < 0.5), full > 1.0
+    wall_near = np.any([np.roll(wall, shift, axis=1) for shift in (-4, -3, -2, 2, 3, 4)], axis=0)
+    edge = np.argwhere(box & wall_near)
+    assert len(edge) > 21
+    uv = edge[:: max(len(edge) // 21, 1)][:21, ::-1].astype(np.float64)
+    part = aligner.align_windows(raw, uv, 5)
+    seen = part[_window_mask(uv, 5, full.shape)]
+    assert (seen > 1.0).any() and ((seen > 0) & (seen < 0.5)).any()
+
+
+@pytest.mark.parametrize(
+    ("depth_intr", "depth_to_color", "config"),
+    [
+        (DEPTH, DEPTH_TO_COLOR, AlignConfig(refine=False)),
+        (DEPTH, RigidTransform(np.eye(3), np.zeros(3)), AlignConfig()),  # no parallax: boxes not narrowed
+        (
+            Intrinsics(424, 240, 211.6, 211.4, 213.1, 119.6, "brown_conrady", (0.04, -0.03, 4e-4, 2e-4, 0.0)),
+            DEPTH_TO_COLOR,
+            AlignConfig(),
+        ),  # a distorted depth lens
+    ],
+    ids=["no-refinement", "no-parallax", "distorted-depth"],
+)
+def test_window_alignment_equals_full_frame_for_other_geometries(
+    depth_intr: Intrinsics, depth_to_color: RigidTransform, config: AlignConfig
+) -> None:
+    raw, _ = _box_on_wall()
+    aligner = DepthAligner(depth_intr, COLOR, depth_to_color, UNITS_M, config)
+    assert _check_windows(aligner, raw, aligner.align(raw), 5) > 100
+
+
+def test_window_alignment_of_no_landmark_is_empty(
+    box_alignment: tuple[DepthAligner, np.ndarray, np.ndarray],
+) -> None:
+    aligner, raw, _ = box_alignment
+    nothing = np.full((21, 2), np.nan)
+    assert np.count_nonzero(aligner.align_windows(raw, nothing, 5)) == 0
+    stack = aligner.align_window_stack(raw, nothing, 5)
+    assert stack.shape == (21, 5, 5) and stack.dtype == np.float32 and np.count_nonzero(stack) == 0
+    outside = np.array([[-10.0, 50.0], [700.0, 50.0], [50.0, 1e12], [-1e300, 3.0]])
+    assert np.count_nonzero(aligner.align_windows(raw, outside, 5)) == 0
+    assert aligner.align_window_stack(raw, np.zeros((0, 2)), 5).shape == (0, 5, 5)
+
+
+def test_window_alignment_rejects_bad_input(
+    box_alignment: tuple[DepthAligner, np.ndarray, np.ndarray],
+) -> None:
+    aligner, raw, _ = box_alignment
+    uv = np.full((21, 2), 100.0)
+    with pytest.raises(ValueError, match=r"\(240, 424\) uint16"):
+        aligner.align_windows(np.zeros((480, 640), dtype=np.uint16), uv, 5)
+    with pytest.raises(ValueError, match="uint16"):
+        aligner.align_window_stack(raw.astype(np.float32), uv, 5)
+    with pytest.raises(ValueError, match=r"\(N, 2\)"):
+        aligner.align_windows(raw, uv.ravel(), 5)
+    for window_px in (4, 0, -3, 2.0, True):
+        with pytest.raises(ValueError, match="positive odd"):
+            aligner.align_windows(raw, uv, window_px)  # type: ignore[arg-type]

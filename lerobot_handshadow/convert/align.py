@@ -11,12 +11,18 @@ across a depth discontinuity, so holes stay holes. Finally each winning colour p
 refined by intersecting its own ray with the local tangent plane of the surface (exact for
 planes, instead of copying the depth-pixel centre's value over the whole footprint).
 
+Work is limited to colour *target rectangles* (the whole image, an ROI, or small windows around
+landmarks): each gets the *box* of depth pixels that can reach it (the slab of its rays between
+the depths present, grown by ``AlignConfig.window_margin_px``), all boxes are splatted at once,
+and inside a rectangle the result equals the full-frame alignment bit for bit.
+
 Pixel coordinates: ``u`` right, ``v`` down, origin at the centre of the top-left pixel.
 Lens distortion: :mod:`lerobot_handshadow.convert.lens`.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +47,7 @@ class AlignConfig:
     max_footprint_px: int = 8
     """Cap on the colour pixels one depth footprint may cover per axis (guards degenerate poses)."""
     window_margin_px: int = 2
-    """Extra depth pixels around the depth window an ROI can see (footprints and neighbours)."""
+    """Extra depth pixels around the depth box a colour ROI or window can see (footprints, neighbours)."""
     refine: bool = True
     """Intersect each colour pixel's ray with the local surface plane (else: footprint-centre depth)."""
     refine_max_rel: float = 0.05
@@ -61,7 +67,7 @@ class DepthAligner:
     """Align raw depth images of one stream to the image grid of a colour stream.
 
     ``depth_to_color`` maps points from the depth optical frame to the colour optical frame
-    (metres). All per-pixel rays are computed once here; :meth:`align` is vectorised numpy.
+    (metres). All per-pixel rays are computed once here; the alignment is vectorised numpy.
     """
 
     def __init__(
@@ -88,27 +94,49 @@ class DepthAligner:
         self._raw_min = max(int(np.ceil(cfg.min_depth_m / depth_units_m)), 1)
         self._raw_max = min(int(np.floor(cfg.max_depth_m / depth_units_m)), np.iinfo(np.uint16).max)
         hd, wd = depth_intr.height, depth_intr.width
+        hc, wc = color_intr.height, color_intr.width
         it = cfg.undistort_iterations
-        # Component planes (3, H, W) of depth rays rotated into the colour frame's orientation,
-        # so that p_color = z · ray + t: pixel centres, and pixel corners (offset -0.5).
+        # Depth rays rotated into the colour frame's orientation, so that p_color = z · ray + t.
+        # (7, Hd, Wd) planes: z of the pixel centre's ray, then x, y, z of the rays through the
+        # pixel's top-left and bottom-right corners (offset ∓0.5) as (tl_x, br_x, tl_y, …).
         ray = _grid_rays(depth_intr, 0.0, (hd, wd), it) @ self._R.T
         corner = _grid_rays(depth_intr, -0.5, (hd + 1, wd + 1), it) @ self._R.T
-        self._ray = _planes(ray)
-        self._corner = _planes(corner)
+        corners = np.stack([corner[:-1, :-1], corner[1:, 1:]], axis=-1).reshape(hd, wd, 6)
+        self._pixel_rays = _planes(np.concatenate([ray[..., 2:], corners], axis=-1))
         # Tangent-plane terms. With dz/du = a, dz/dv = b at depth z the surface tangents are
         # a·ray + z·dray_du and b·ray + z·dray_dv, so the normal ∝ a·(ray × dray_dv) +
         # b·(dray_du × ray) + z·(dray_du × dray_dv), and normal·ray = z·(dray_du × dray_dv)·ray.
+        # Stored as (10, Hd·Wd) rows: the a, b and z terms (x, y, z each), then (dray_du × dray_dv)·ray.
         dray_du = 0.5 * (corner[:-1, 1:] + corner[1:, 1:] - corner[:-1, :-1] - corner[1:, :-1])
         dray_dv = 0.5 * (corner[1:, :-1] + corner[1:, 1:] - corner[:-1, :-1] - corner[:-1, 1:])
         cross_uv = np.cross(dray_du, dray_dv)
-        self._n_a = _planes(np.cross(ray, dray_dv))
-        self._n_b = _planes(np.cross(dray_du, ray))
-        self._n_z = _planes(cross_uv)
-        self._n_z_dot_ray = np.ascontiguousarray(np.einsum("hwc,hwc->hw", cross_uv, ray), dtype=np.float32)
-        # Undistorted colour pixel rays (x, y) with z = 1.
-        self._color_rays = _planes(
-            _grid_rays(color_intr, 0.0, (color_intr.height, color_intr.width), it)[..., :2]
-        )
+        n_z_dot_ray = np.einsum("hwc,hwc->hw", cross_uv, ray)[..., None]
+        terms = np.concatenate([np.cross(ray, dray_dv), np.cross(dray_du, ray), cross_uv, n_z_dot_ray], -1)
+        self._normal_terms = _planes(terms).reshape(10, hd * wd)
+        # Undistorted colour pixel rays (x, y) with z = 1, as (2, Hc·Wc) rows.
+        color_rays = _grid_rays(color_intr, 0.0, (hc, wc), it)
+        self._color_rays = _planes(color_rays[..., :2]).reshape(2, hc * wc)
+        # Where colour pixel rays cross the depth image: p_d = Rᵀ(s·r_c − t), so at depth-frame
+        # inverse depth w (1/m) the normalised depth-image point is A + B·w, affine in w.
+        # (4, Hc, Wc) planes A_x, A_y, B_x, B_y (float32: a far smaller error than the box margins).
+        dir_d = color_rays @ self._R  # Rᵀ r_c
+        origin_d = self._t @ self._R  # Rᵀ t
+        a = dir_d[..., :2] / dir_d[..., 2:]
+        self._reach = _planes(np.concatenate([a, a * origin_d[2] - origin_d[:2]], axis=-1))
+        # Inverse depth-frame depths (1/m) of the valid range: (far, near).
+        self._w_span = (1.0 / (self._raw_max * depth_units_m), 1.0 / (self._raw_min * depth_units_m))
+        # Narrowing a box to the depths present pays only where depth moves the point (t ≠ 0).
+        parallax_px = np.abs(self._reach[2:]).max(axis=(1, 2)) * [depth_intr.fx, depth_intr.fy]
+        self._narrow_to_present = bool(parallax_px.max() * (self._w_span[1] - self._w_span[0]) >= 1.0)
+        self._depth_f = np.array([[depth_intr.fx], [depth_intr.fy]])
+        self._depth_c = np.array([[depth_intr.cx], [depth_intr.cy]])
+        self._depth_size = np.array([[wd], [hd]])
+        self._t_xy = np.array(self._t32[:2], dtype=np.float32).reshape(2, 1, 1)
+        self._color_f = np.array([color_intr.fx, color_intr.fy], dtype=np.float32).reshape(2, 1, 1)
+        self._color_c = np.array([color_intr.cx, color_intr.cy], dtype=np.float32).reshape(2, 1, 1)
+        self._color_end = np.array([[wc], [hc]], dtype=np.float32)
+        self._color_size = np.array([wc, hc])
+        self._window_tables: dict[int, np.ndarray] = {}
 
     def align(self, depth_raw: np.ndarray, roi_px: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Raw depth (Hd, Wd) uint16 → (Hc, Wc) float32 metres along the colour optical axis, 0 = hole.
@@ -116,129 +144,288 @@ class DepthAligner:
         ``roi_px = (u0, v0, u1, v1)`` (colour pixels, end exclusive) limits the work to that region;
         pixels outside it are 0. Inside it the result equals the full-frame alignment.
         """
-        hd, wd = self.depth_intr.height, self.depth_intr.width
+        self._check_depth(depth_raw)
         hc, wc = self.color_intr.height, self.color_intr.width
+        out = np.zeros((hc, wc), dtype=np.float32)
+        u0, v0, u1, v1 = (0, 0, wc, hc) if roi_px is None else (int(x) for x in roi_px)
+        u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, wc), min(v1, hc)
+        if u1 <= u0 or v1 <= v0:
+            return out
+        reach = self._reach[:, v0:v1, u0:u1]
+        bounds = np.concatenate([reach.min(axis=(1, 2)), reach.max(axis=(1, 2))])[:, None]
+        target_px = np.array([[u0], [v0]], dtype=np.int32)
+        out[v0:v1, u0:u1] = self._align_rects(depth_raw, bounds, target_px, (v1 - v0, u1 - u0))
+        return out
+
+    def align_windows(self, depth_raw: np.ndarray, uv_px: np.ndarray, window_px: int) -> np.ndarray:
+        """Raw depth (Hd, Wd) uint16 → (Hc, Wc) float32 metres along the colour optical axis, 0 = hole,
+        aligned only in the ``window_px``-squares centred on ``np.rint(uv_px)`` (colour pixels).
+
+        ``uv_px`` (N, 2) colour pixel coordinates (NaN rows are ignored); windows are clipped to the
+        image. Inside the windows the result equals the full-frame :meth:`align`; elsewhere it is 0.
+        """
+        stack, usable, first_px = self._window_stack(depth_raw, uv_px, window_px)
+        hc, wc = self.color_intr.height, self.color_intr.width
+        out = np.zeros((hc, wc), dtype=np.float32)
+        offsets = np.arange(window_px)
+        uu = first_px[0, :, None, None] + offsets
+        vv = first_px[1, :, None, None] + offsets[:, None]
+        inside = (uu >= 0) & (uu < wc) & (vv >= 0) & (vv < hc)
+        out.ravel()[(vv * wc + uu)[inside]] = stack[usable][inside]
+        return out
+
+    def align_window_stack(self, depth_raw: np.ndarray, uv_px: np.ndarray, window_px: int) -> np.ndarray:
+        """Raw depth (Hd, Wd) uint16 → (N, w, w) float32 metres along the colour optical axis, 0 = hole:
+        the full-frame alignment in the ``w = window_px`` square around ``np.rint(uv_px[i])``.
+
+        Element ``[i, j, k]`` is colour pixel ``(u, v) = rint(uv_px[i]) + (k, j) - w // 2``; it is 0
+        where that pixel lies outside the image or ``uv_px[i]`` is NaN. The layout of
+        ``deproject.sample_depth``'s window gather, so ``stack.reshape(N, w * w)`` can replace it.
+        """
+        return self._window_stack(depth_raw, uv_px, window_px)[0]
+
+    def _window_stack(
+        self, depth_raw: np.ndarray, uv_px: np.ndarray, window_px: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`align_window_stack`, with (N,) which windows are a finite landmark's and overlap
+        the image, and their first colour pixels (2, K) int32 ``(u, v)``."""
+        self._check_depth(depth_raw)
+        uv_px = np.asarray(uv_px, dtype=np.float64)
+        if uv_px.ndim != 2 or uv_px.shape[1] != 2:
+            raise ValueError(
+                f"uv_px must be an (N, 2) array of colour pixel coordinates, got shape {uv_px.shape}"
+            )
+        if isinstance(window_px, bool) or not isinstance(window_px, int | np.integer) or not (
+            window_px > 0 and window_px % 2 == 1
+        ):
+            raise ValueError(f"window_px must be a positive odd number of colour pixels, got {window_px!r}")
+        w = int(window_px)
+        stack = np.zeros((len(uv_px), w, w), dtype=np.float32)
+        origin = np.rint(uv_px) - w // 2
+        usable = ((origin > -w) & (origin < self._color_size)).all(axis=1)  # False for NaN
+        first_px = origin[usable].T.astype(np.int32)
+        if usable.any():
+            center = np.minimum(np.maximum(first_px + w // 2, 0), self._color_size[:, None] - 1)
+            table = self._window_table(w).take(center[1] * self.color_intr.width + center[0], axis=1)
+            full_box = table[8:].astype(np.int64).reshape(2, 2, -1)
+            stack[usable] = self._align_rects(depth_raw, table[:8], first_px, (w, w), full_box)
+        return stack, usable, first_px
+
+    def _window_table(self, window_px: int) -> np.ndarray:
+        """(12, Hc·Wc) float32, for the ``window_px``-square centred on each colour pixel (clipped to
+        the image): the minimum (4 rows) and maximum (4 rows) of :attr:`_reach` over it, then its
+        depth box for the whole valid depth range (first col, row; end col, row). Made once per size."""
+        table = self._window_tables.get(window_px)
+        if table is None:
+            half = window_px // 2
+            lo = _sliding(self._reach, half, np.fmin, np.inf).reshape(4, -1)
+            hi = _sliding(self._reach, half, np.fmax, -np.inf).reshape(4, -1)
+            table = np.concatenate([lo, hi, *self._slab(lo, hi, *self._w_span)]).astype(np.float32)
+            self._window_tables[window_px] = table
+        return table
+
+    def _check_depth(self, depth_raw: np.ndarray) -> None:
+        hd, wd = self.depth_intr.height, self.depth_intr.width
         if depth_raw.shape != (hd, wd) or depth_raw.dtype != np.uint16:
             raise ValueError(
                 f"depth_raw must be a ({hd}, {wd}) uint16 image as declared by the depth stream's "
                 f"intrinsics, got shape {depth_raw.shape} dtype {depth_raw.dtype}"
             )
-        out = np.zeros((hc, wc), dtype=np.float32)
-        u0, v0, u1, v1 = (0, 0, wc, hc) if roi_px is None else (int(x) for x in roi_px)
-        roi = (max(u0, 0), max(v0, 0), min(u1, wc), min(v1, hc))
-        window = self._window(depth_raw, roi)
-        if window is None:
-            return out
-        raw = depth_raw[window[0] : window[1], window[2] : window[3]]
+
+    def _align_rects(
+        self,
+        depth_raw: np.ndarray,
+        bounds: np.ndarray,
+        target_px: np.ndarray,
+        target_shape: tuple[int, int],
+        full_box: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Aligned depth (K, rows, cols) of K colour rectangles of one shape, their first pixels
+        ``target_px`` (2, K) int32 ``(u, v)`` (maybe outside the image); ``bounds`` (8, K): the
+        minimum and maximum of :attr:`_reach` over each rectangle's pixels inside the image;
+        ``full_box`` (2, 2, K): their depth boxes (first pixel, end) for the whole depth range, if known."""
+        count = target_px.shape[1]
+        start, size = self._depth_boxes(depth_raw, bounds, full_box)
+        if size.min() <= 0:
+            return np.zeros((count, *target_shape), dtype=np.float32)
+        index = _box_index(start, size, self.depth_intr.width)
+        if count == 1:  # one box: views, no copies
+            (c0, r0), (cols, rows) = start[:, 0].tolist(), size.tolist()
+            raw = depth_raw[None, r0 : r0 + rows, c0 : c0 + cols]
+            rays = self._pixel_rays[:, None, r0 : r0 + rows, c0 : c0 + cols]
+        else:
+            raw = depth_raw.ravel().take(index)
+            rays = self._pixel_rays.reshape(7, -1).take(index, axis=1)
+        return self._splat(raw, rays, index, target_px, target_shape).reshape(count, *target_shape)
+
+    def _depth_boxes(
+        self, depth_raw: np.ndarray, bounds: np.ndarray, full_box: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Equal-sized depth-image boxes holding every depth pixel (with its neighbours) that can
+        land in K colour rectangles (see :meth:`_align_rects`): first for the whole valid depth
+        range, then narrowed to the depths present there. Returns each box's first pixel (2, K)
+        ``(col, row)`` and the shared size (2,) ``(cols, rows)``."""
+        lo, hi = bounds[:4], bounds[4:]
+        start, size = self._fit(*(self._slab(lo, hi, *self._w_span) if full_box is None else full_box))
+        if not self._narrow_to_present or size.min() <= 0:
+            return start, size
+        index = _box_index(start, size, self.depth_intr.width)
+        raw = depth_raw.ravel().take(index).reshape(start.shape[1], -1)
         valid = (raw >= self._raw_min) & (raw <= self._raw_max)
-        z = raw.astype(np.float32) * np.float32(self.depth_units_m)
-        pix, src, depth_c, same_r, same_d = self._splat(z, valid, window, roi)
-        if pix.size == 0:
-            return out
-        u0, v0, u1, v1 = roi
-        roi_w = u1 - u0
-        if self.config.refine:
-            flat = (v0 + pix // roi_w) * wc + (u0 + pix % roi_w)
-            color_rays = (self._color_rays[0].ravel().take(flat), self._color_rays[1].ravel().take(flat))
-            depth_c = self._refine(z, same_r, same_d, window, src, color_rays, depth_c)
-        roi_depth = np.zeros((v1 - v0) * roi_w, dtype=np.float32)
-        roi_depth[pix] = depth_c
-        out[v0:v1, u0:u1] = roi_depth.reshape(v1 - v0, roi_w)
-        return out
+        # Windows without valid depth keep a one-depth slab (no depth pixel there can reach them).
+        far = np.maximum(np.where(valid, raw, 0).max(axis=1), self._raw_min)
+        near = np.minimum(np.where(valid, raw, self._raw_max).min(axis=1), far)
+        units = self.depth_units_m
+        return self._fit(*self._slab(lo, hi, 1.0 / (far * units), 1.0 / (near * units)))
+
+    def _slab(
+        self, lo: np.ndarray, hi: np.ndarray, w_far: np.ndarray | float, w_near: np.ndarray | float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Depth-image boxes, first pixel and end (2, K) ``(col, row)``, of the slabs of colour rays
+        whose :attr:`_reach` values lie within ``lo``..``hi`` (4, K), between depth-frame inverse
+        depths ``w_far``..``w_near`` (1/m), grown by ``window_margin_px`` (+1 for pixel edges)."""
+        a_lo, b_lo, a_hi, b_hi = lo[:2], lo[2:], hi[:2], hi[2:]
+        xy_lo = a_lo + np.minimum(b_lo * w_far, b_lo * w_near)
+        xy_hi = a_hi + np.maximum(b_hi * w_far, b_hi * w_near)
+        if self.depth_intr.has_distortion:
+            # The distorted box: its corners, edge midpoints and centre bound it (mild lenses).
+            mid = 0.5 * (xy_lo + xy_hi)
+            xd, yd = distort_normalized(
+                self.depth_intr,
+                np.stack([xy_lo[0], mid[0], xy_hi[0]])[:, None],
+                np.stack([xy_lo[1], mid[1], xy_hi[1]])[None],
+            )
+            points = np.stack([xd.reshape(9, -1), yd.reshape(9, -1)])
+            xy_lo, xy_hi = points.min(axis=1), points.max(axis=1)
+        m = self.config.window_margin_px + 1
+        start = np.maximum(np.floor(xy_lo * self._depth_f + self._depth_c) - m, 0)
+        end = np.minimum(np.ceil(xy_hi * self._depth_f + self._depth_c) + m + 1, self._depth_size)
+        return start.astype(np.int64), end.astype(np.int64)
+
+    def _fit(self, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One size (the largest) for boxes ``start``..``end`` (2, K) ``(col, row)``: each grows
+        from its start, moved back where it would leave the depth image."""
+        size = (end - start).max(axis=1)
+        return np.minimum(start, self._depth_size - size[:, None]), size
 
     def _splat(
         self,
-        z: np.ndarray,
-        valid: np.ndarray,
-        window: tuple[int, int, int, int],
-        roi: tuple[int, int, int, int],
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Z-buffered footprint splatting of the window's depth pixels into the ROI.
+        raw: np.ndarray,
+        rays: np.ndarray,
+        depth_index: np.ndarray,
+        target_px: np.ndarray,
+        target_shape: tuple[int, int],
+    ) -> np.ndarray:
+        """Z-buffered footprint splatting of K depth boxes, each into its colour target rectangle.
 
-        Returns the covered ROI pixels (flat ROI indices), their winning depth pixels (flat
-        window indices), the winners' colour-frame depth, and the same-surface masks.
+        ``raw`` (K, rows, cols) uint16 and ``rays`` (7, K, rows, cols) (:attr:`_pixel_rays`) of
+        boxes of the depth pixels ``depth_index`` (K, rows, cols) (flat); the rectangles start at
+        colour pixels ``target_px`` (2, K) ``(u, v)``. Returns (K · th · tw,) float32 colour-frame
+        depth (m), 0 = hole. Footprints are clipped to the colour image and capped as in the full
+        frame, so a rectangle pixel gets the full-frame winner when its box holds every depth pixel
+        that can reach it, with its neighbours.
+
+        Everything runs on the flattened boxes (contiguous 1-D arrays are far faster than small
+        sliced 3-D ones): the right neighbour of pixel ``p`` is ``p + 1``, the lower ``p + cols``.
         """
         cfg = self.config
-        r0, r1, c0, c1 = window
-        u0, v0, u1, v1 = roi
-        z_center = z * self._ray[2, r0:r1, c0:c1] + self._t32[2]
-        ua, va = self._project(z, self._corner[:, r0:r1, c0:c1])
-        ub, vb = self._project(z, self._corner[:, r0 + 1 : r1 + 1, c0 + 1 : c1 + 1])
-        x0, x1 = np.ceil(np.fmin(ua, ub)), np.floor(np.fmax(ua, ub))
-        y0, y1 = np.ceil(np.fmin(va, vb)), np.floor(np.fmax(va, vb))
+        count, rows, cols = raw.shape
+        size = count * rows * cols
+        th, tw = target_shape
+        raw = raw.reshape(size)
+        valid = (raw >= self._raw_min) & (raw <= self._raw_max)
+        z = raw.astype(np.float32) * np.float32(self.depth_units_m)
+        planes = rays.reshape(7, size)
+        z_center = z * planes[0] + self._t32[2]
         ok = valid & (z_center > 1e-6)
-        rel = np.float32(cfg.same_surface_rel)
-        same_r = ok[:, :-1] & ok[:, 1:] & (np.abs(z[:, 1:] - z[:, :-1]) <= rel * z[:, :-1])
-        same_d = ok[:-1, :] & ok[1:, :] & (np.abs(z[1:, :] - z[:-1, :]) <= rel * z[:-1, :])
-        # Crack filling: stretch a footprint to meet its same-surface right / lower neighbour.
-        x1[:, :-1] = np.where(same_r, np.fmax(x1[:, :-1], x0[:, 1:] - 1), x1[:, :-1])
-        y1[:-1, :] = np.where(same_d, np.fmax(y1[:-1, :], y0[1:, :] - 1), y1[:-1, :])
-        sel = np.flatnonzero(ok)
-        fx0 = np.maximum(x0.ravel()[sel], u0).astype(np.int32)
-        fy0 = np.maximum(y0.ravel()[sel], v0).astype(np.int32)
-        nx = np.minimum(np.minimum(x1.ravel()[sel], u1 - 1) - fx0 + 1, cfg.max_footprint_px).astype(np.int32)
-        ny = np.minimum(np.minimum(y1.ravel()[sel], v1 - 1) - fy0 + 1, cfg.max_footprint_px).astype(np.int32)
-        hit = np.flatnonzero((nx > 0) & (ny > 0))
-        empty = np.zeros(0, dtype=np.int64)
+        same_r = self._same_surface(z, ok, 1, _not_last(count * rows, cols))
+        same_d = self._same_surface(z, ok, cols, _not_last(count, rows * cols, cols))
+        with np.errstate(divide="ignore", invalid="ignore"):  # holes (z = 0) give inf / NaN, masked by ok
+            # (u, v) × (top-left, bottom-right corner) → first and last covered colour column / row.
+            uv = self._project(z, planes[1:].reshape(3, 2, size))
+            lo, hi = np.ceil(np.fmin(uv[:, 0], uv[:, 1])), np.floor(np.fmax(uv[:, 0], uv[:, 1]))
+            # Crack filling: stretch a footprint to meet its same-surface right / lower neighbour.
+            hi[0, :-1] = np.where(same_r, np.fmax(hi[0, :-1], lo[0, 1:] - 1), hi[0, :-1])
+            hi[1, :-cols] = np.where(same_d, np.fmax(hi[1, :-cols], lo[1, cols:] - 1), hi[1, :-cols])
+            # The footprint [first, end) as in the full frame (clipped to the image, capped; exact
+            # integers in float32) …
+            first = np.maximum(lo, 0)
+            end = np.minimum(np.minimum(hi + 1, self._color_end), first + np.float32(cfg.max_footprint_px))
+            # … then its part inside its box's target rectangle.
+            rect = target_px.astype(np.float32)[:, :, None]
+            covered = np.maximum(first.reshape(2, count, -1), rect)
+            n = np.minimum(end.reshape(2, count, -1), rect + np.array([[[tw]], [[th]]], np.float32)) - covered
+            hit = np.flatnonzero(ok & (np.minimum(n[0], n[1]) > 0).reshape(size))  # False for NaN
+        values = np.zeros(count * th * tw, dtype=np.float32)
         if hit.size == 0:
-            return empty, empty, np.zeros(0, dtype=np.float32), same_r, same_d
-        sel, nx, ny = sel[hit], nx[hit], ny[hit]
-        z_flat = z_center.ravel()
-        # Positive float32 bit patterns order like the values: key = depth bits | window index.
-        key = (z_flat[sel].view(np.int32).astype(np.int64) << 32) | sel
-        roi_w = u1 - u0
-        base = (fy0[hit] - v0) * roi_w + (fx0[hit] - u0)
+            return values
+        nx, ny = n.reshape(2, size).take(hit, axis=1).astype(np.int64)
+        du, dv = (covered - rect).reshape(2, size).take(hit, axis=1).astype(np.int64)
+        # Positive float32 bit patterns order like the values: key = depth bits | box-stack index
+        # (row-major inside a box, so depth ties go to the same pixel as in the full frame).
+        key = (z_center[hit].view(np.int32).astype(np.int64) << 32) | hit
+        base = (hit // (rows * cols)) * (th * tw) + dv * tw + du
         targets, keys = [base], [key]  # every footprint covers at least its first pixel
-        rows = np.arange(sel.size)
+        foot = np.arange(hit.size)
         for dy in range(int(ny.max())):
-            rows = rows[ny[rows] > dy] if dy else rows  # footprints at least dy + 1 pixels tall
-            cols = rows
-            for dx in range(int(nx[rows].max())):
-                cols = cols[nx[cols] > dx] if dx else cols  # … and dx + 1 pixels wide
+            foot = foot[ny[foot] > dy] if dy else foot  # footprints at least dy + 1 pixels tall
+            wide = foot
+            for dx in range(int(nx[foot].max())):
+                wide = wide[nx[wide] > dx] if dx else wide  # … and dx + 1 pixels wide
                 if dx or dy:
-                    targets.append(base[cols] + (dy * roi_w + dx))
-                    keys.append(key[cols])
-        zbuf = np.full((v1 - v0) * roi_w, _NO_SURFACE, dtype=np.int64)
+                    targets.append(base[wide] + (dy * tw + dx))
+                    keys.append(key[wide])
+        zbuf = np.full(count * th * tw, _NO_SURFACE, dtype=np.int64)
         np.minimum.at(zbuf, np.concatenate(targets), np.concatenate(keys))
         pix = np.flatnonzero(zbuf != _NO_SURFACE)
         src = zbuf[pix] & 0xFFFFFFFF
-        return pix, src, z_flat[src], same_r, same_d
+        depth_c = z_center[src]
+        if cfg.refine:
+            wc = self.color_intr.width
+            target, rest = np.divmod(pix, th * tw)
+            offsets = (np.arange(th)[:, None] * wc + np.arange(tw)).ravel()
+            color = (target_px[1] * wc + target_px[0]).take(target) + offsets.take(rest)
+            color_rays = self._color_rays.take(color, axis=1)
+            a = _surface_step(z, same_r, 1).take(src)
+            b = _surface_step(z, same_d, cols).take(src)
+            depth_c = self._refine(z.take(src), a, b, depth_index.ravel().take(src), color_rays, depth_c)
+        values[pix] = depth_c
+        return values
 
-    def _project(self, z: np.ndarray, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Colour pixels (u, v) of the points ``z · rays + t`` (rays: (3, h, w) planes)."""
+    def _same_surface(self, z: np.ndarray, ok: np.ndarray, stride: int, inside: np.ndarray) -> np.ndarray:
+        """(N − stride,) whether flat pixels ``p`` and ``p + stride`` are neighbours (``inside``) of
+        one surface: both valid, depth step below ``same_surface_rel``."""
+        rel = np.float32(self.config.same_surface_rel)
+        near, far = z[:-stride], z[stride:]
+        return ok[:-stride] & ok[stride:] & (np.abs(far - near) <= rel * near) & inside
+
+    def _project(self, z: np.ndarray, rays: np.ndarray) -> np.ndarray:
+        """Colour pixels (2, 2, N) ``(u, v)`` of the points ``z · rays + t`` (rays: (3, 2, N) planes);
+        call under ``np.errstate``: holes (z = 0) give inf / NaN."""
         intr = self.color_intr
-        tx, ty, tz = self._t32
-        with np.errstate(divide="ignore", invalid="ignore"):  # holes (z = 0) give inf / NaN
-            inv_z = np.float32(1.0) / (z * rays[2] + tz)
-            x = (z * rays[0] + tx) * inv_z
-            y = (z * rays[1] + ty) * inv_z
-            x, y = distort_normalized(intr, x, y)
-        return x * np.float32(intr.fx) + np.float32(intr.cx), y * np.float32(intr.fy) + np.float32(intr.cy)
+        inv_z = np.float32(1.0) / (z * rays[2] + self._t32[2])
+        xy = (z * rays[:2] + self._t_xy) * inv_z
+        if intr.has_distortion:
+            xy = np.stack(distort_normalized(intr, xy[0], xy[1]))
+        return xy * self._color_f + self._color_c
 
     def _refine(
         self,
-        z: np.ndarray,
-        same_r: np.ndarray,
-        same_d: np.ndarray,
-        window: tuple[int, int, int, int],
-        src: np.ndarray,
-        color_rays: tuple[np.ndarray, np.ndarray],
+        z_src: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+        depth_px: np.ndarray,
+        color_rays: np.ndarray,
         depth_c: np.ndarray,
     ) -> np.ndarray:
-        """Depth where each colour ray ``(x, y, 1)`` meets the tangent plane of its winning depth
-        pixel ``src`` (flat window index); ``depth_c`` where that is ill-posed."""
-        r0, r1, c0, c1 = window
-        win = (slice(r0, r1), slice(c0, c1))
-        a = _surface_step(z, same_r, axis=1)
-        b = _surface_step(z, same_d, axis=0)
-        normal = [
-            (a * self._n_a[i][win] + b * self._n_b[i][win] + z * self._n_z[i][win]).ravel().take(src)
-            for i in range(3)
-        ]
-        z_src = z.ravel().take(src)
+        """Depth where each colour ray ``(x, y, 1)`` (``color_rays``: (2, M)) meets the tangent plane
+        of its winning depth pixel (flat depth-image index ``depth_px``, raw depth ``z_src`` m,
+        steps ``a``, ``b`` m per pixel along u, v); ``depth_c`` where that is ill-posed."""
+        terms = self._normal_terms.take(depth_px, axis=1)
+        normal = a * terms[0:3] + b * terms[3:6] + z_src * terms[6:9]
         tx, ty, tz = self._t32
         # normal · p_center with p_center = z·ray + t.
-        num = z_src * z_src * self._n_z_dot_ray[win].ravel().take(src)
+        num = z_src * z_src * terms[9]
         num += normal[0] * tx + normal[1] * ty + normal[2] * tz
         den = normal[0] * color_rays[0] + normal[1] * color_rays[1] + normal[2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -246,81 +433,51 @@ class DepthAligner:
         good = np.abs(s - depth_c) <= np.float32(self.config.refine_max_rel) * depth_c  # False for NaN
         return np.where(good, s, depth_c)
 
-    def _window(
-        self, depth_raw: np.ndarray, roi: tuple[int, int, int, int]
-    ) -> tuple[int, int, int, int] | None:
-        """Depth rows/cols ``(r0, r1, c0, c1)`` whose pixels can land in the colour ROI: first for
-        the whole valid depth range, then narrowed to the depths present in that window."""
-        u0, v0, u1, v1 = roi
-        if u1 <= u0 or v1 <= v0:
-            return None
-        units = self.depth_units_m
-        window = self._slab_window(roi, self._raw_min * units, self._raw_max * units)
-        if window is None:
-            return None
-        raw = depth_raw[window[0] : window[1], window[2] : window[3]]
-        present = raw[(raw >= self._raw_min) & (raw <= self._raw_max)]
-        if present.size == 0:
-            return None
-        return self._slab_window(roi, int(present.min()) * units, int(present.max()) * units)
-
-    def _slab_window(
-        self, roi: tuple[int, int, int, int], z_min_m: float, z_max_m: float
-    ) -> tuple[int, int, int, int] | None:
-        """Depth-image window of the slab of ROI rays between depth-frame depths z_min_m, z_max_m.
-
-        The slab is convex: the projections of its vertices (and edge midpoints, for distorted
-        lenses) bound it; ``window_margin_px`` (+1 for the ROI's pixel edges) is added around.
-        Plain floats: 18 points are cheaper in Python than in numpy.
-        """
-        u0, v0, u1, v1 = roi
-        us = (u0, (u0 + u1 - 1) // 2, u1 - 1)
-        vs = (v0, (v0 + v1 - 1) // 2, v1 - 1)
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._R.tolist()
-        tx, ty, tz = self._t.tolist()
-        rt_t_z = tx * r02 + ty * r12 + tz * r22  # (R^T t)_z
-        di = self.depth_intr
-        xs, ys = [], []
-        for v in vs:
-            for u in us:
-                x, y = float(self._color_rays[0, v, u]), float(self._color_rays[1, v, u])
-                rt_r_z = x * r02 + y * r12 + r22  # (R^T r_c)_z with r_c = (x, y, 1)
-                for z_d in (z_min_m, z_max_m):
-                    # Colour-frame depth s where the ray's depth-frame depth is z_d; p_d = R^T (s r_c - t).
-                    s = (z_d + rt_t_z) / rt_r_z
-                    px, py, pz = s * x - tx, s * y - ty, s - tz
-                    dz = px * r02 + py * r12 + pz * r22
-                    if dz > 1e-6:
-                        xs.append((px * r00 + py * r10 + pz * r20) / dz)
-                        ys.append((px * r01 + py * r11 + pz * r21) / dz)
-        if not xs:
-            return None
-        xd, yd = distort_normalized(di, np.array(xs), np.array(ys))
-        m = self.config.window_margin_px + 1
-        c0 = max(int(np.floor(xd.min() * di.fx + di.cx)) - m, 0)
-        c1 = min(int(np.ceil(xd.max() * di.fx + di.cx)) + m + 1, di.width)
-        r0 = max(int(np.floor(yd.min() * di.fy + di.cy)) - m, 0)
-        r1 = min(int(np.ceil(yd.max() * di.fy + di.cy)) + m + 1, di.height)
-        if c1 <= c0 or r1 <= r0:
-            return None
-        return r0, r1, c0, c1
-
 
 def _planes(a: np.ndarray) -> np.ndarray:
     """(H, W, C) → contiguous float32 (C, H, W) component planes."""
     return np.ascontiguousarray(np.moveaxis(a, -1, 0), dtype=np.float32)
 
 
-def _surface_step(z: np.ndarray, same: np.ndarray, axis: int) -> np.ndarray:
-    """dz per pixel step along ``axis`` (1: u, 0: v): the mean of the steps to the same-surface
-    neighbours (a central difference), one-sided where only one neighbour is, 0 where none is."""
-    h, w = z.shape
-    shape = (h, w + 1) if axis == 1 else (h + 1, w)
-    inner = (slice(None), slice(1, -1)) if axis == 1 else (slice(1, -1), slice(None))
-    lo = (slice(None), slice(None, -1)) if axis == 1 else (slice(None, -1), slice(None))
-    hi = (slice(None), slice(1, None)) if axis == 1 else (slice(1, None), slice(None))
-    step = np.zeros(shape, dtype=np.float32)
-    count = np.zeros(shape, dtype=np.float32)
-    step[inner] = np.where(same, z[hi] - z[lo], np.float32(0.0))
-    count[inner] = same
-    return (step[lo] + step[hi]) / np.maximum(count[lo] + count[hi], np.float32(1.0))
+@functools.lru_cache(maxsize=32)
+def _not_last(blocks: int, length: int, stride: int = 1) -> np.ndarray:
+    """(blocks · length − stride,) read-only flat mask: False where ``p`` is within ``stride`` of the
+    end of its block of ``length`` (its ``p + stride`` neighbour lies in the next block)."""
+    mask = np.ones((blocks, length), dtype=bool)
+    mask[:, length - stride :] = False
+    mask.flags.writeable = False
+    return mask.reshape(-1)[:-stride]
+
+
+def _box_index(start: np.ndarray, size: np.ndarray, width: int) -> np.ndarray:
+    """(K, rows, cols) flat indices into an image ``width`` pixels wide of the boxes with first
+    pixels ``start`` (2, K) ``(col, row)`` and ``size`` (2,) ``(cols, rows)``."""
+    cols, rows = size.tolist()
+    first = start[1] * width + start[0]
+    return first[:, None, None] + (np.arange(rows)[:, None] * width + np.arange(cols))
+
+
+def _sliding(planes: np.ndarray, half: int, op: np.ufunc, fill: float) -> np.ndarray:
+    """``op``-reduction (e.g. ``np.fmin``) of (C, H, W) planes over the (2·half + 1)-square around
+    each pixel, ignoring what lies outside the image (padded with ``fill``)."""
+    _, h, w = planes.shape
+    padded = np.pad(planes, ((0, 0), (half, half), (half, half)), constant_values=fill)
+    rows = padded[:, :, : w].copy()
+    for shift in range(1, 2 * half + 1):
+        op(rows, padded[:, :, shift : shift + w], out=rows)
+    out = rows[:, :h].copy()
+    for shift in range(1, 2 * half + 1):
+        op(out, rows[:, shift : shift + h], out=out)
+    return out
+
+
+def _surface_step(z: np.ndarray, same: np.ndarray, stride: int) -> np.ndarray:
+    """dz per step of ``stride`` flat pixels (1: u, cols: v): the mean of the steps to the
+    same-surface neighbours (``same``: (N − stride,) between ``p`` and ``p + stride``), a central
+    difference, one-sided where only one neighbour is, 0 where none is."""
+    size = z.size
+    step = np.zeros(size + stride, dtype=np.float32)
+    count = np.zeros(size + stride, dtype=np.float32)
+    step[stride:size] = np.where(same, z[stride:] - z[:-stride], np.float32(0.0))
+    count[stride:size] = same
+    return (step[:size] + step[stride:]) / np.maximum(count[:size] + count[stride:], np.float32(1.0))
