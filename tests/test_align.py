@@ -256,7 +256,7 @@ def test_undistort_inverts_distort(model: str) -> None:
 
 def _landmark_sets(rng: np.random.Generator, intr: Intrinsics) -> list[np.ndarray]:
     """(21, 2) landmark sets: random ones over the whole image and a little beyond it, a hand-sized
-    cluster (overlapping windows), windows at each image border and corner, and NaN rows."""
+    cluster (overlapping windows), windows at each image border and corner, NaN rows, one window."""
     w, h = intr.width, intr.height
     spread = [np.column_stack([rng.uniform(-4, w + 3, 21), rng.uniform(-4, h + 3, 21)]) for _ in range(4)]
     cluster = rng.normal([w / 2, h / 2], 25, (21, 2))
@@ -267,7 +267,9 @@ def _landmark_sets(rng: np.random.Generator, intr: Intrinsics) -> list[np.ndarra
     edge = np.vstack([borders, rng.uniform([0, 0], [w, h], (7, 2))])
     partly_missing = cluster.copy()
     partly_missing[[0, 4, 8, 20]] = np.nan
-    return [*spread, cluster, edge, partly_missing]
+    single = np.full((21, 2), np.nan)  # one window: the one-box code path
+    single[3] = cluster[3]
+    return [*spread, cluster, edge, partly_missing, single]
 
 
 def _window_mask(uv_px: np.ndarray, window_px: int, shape: tuple[int, int]) -> np.ndarray:

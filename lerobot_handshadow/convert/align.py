@@ -106,13 +106,13 @@ class DepthAligner:
         # Tangent-plane terms. With dz/du = a, dz/dv = b at depth z the surface tangents are
         # a·ray + z·dray_du and b·ray + z·dray_dv, so the normal ∝ a·(ray × dray_dv) +
         # b·(dray_du × ray) + z·(dray_du × dray_dv), and normal·ray = z·(dray_du × dray_dv)·ray.
-        # Stored as (10, Hd·Wd) rows: the a, b and z terms (x, y, z each), then (dray_du × dray_dv)·ray.
+        # Stored as (10, Hd, Wd) planes: the a, b and z terms (x, y, z each), then (dray_du × dray_dv)·ray.
         dray_du = 0.5 * (corner[:-1, 1:] + corner[1:, 1:] - corner[:-1, :-1] - corner[1:, :-1])
         dray_dv = 0.5 * (corner[1:, :-1] + corner[1:, 1:] - corner[:-1, :-1] - corner[:-1, 1:])
         cross_uv = np.cross(dray_du, dray_dv)
         n_z_dot_ray = np.einsum("hwc,hwc->hw", cross_uv, ray)[..., None]
         terms = np.concatenate([np.cross(ray, dray_dv), np.cross(dray_du, ray), cross_uv, n_z_dot_ray], -1)
-        self._normal_terms = _planes(terms).reshape(10, hd * wd)
+        self._normal_terms = _planes(terms)
         # Undistorted colour pixel rays (x, y) with z = 1, as (2, Hc·Wc) rows.
         color_rays = _grid_rays(color_intr, 0.0, (hc, wc), it)
         self._color_rays = _planes(color_rays[..., :2]).reshape(2, hc * wc)
@@ -249,14 +249,10 @@ class DepthAligner:
         if size.min() <= 0:
             return np.zeros((count, *target_shape), dtype=np.float32)
         index = _box_index(start, size, self.depth_intr.width)
-        if count == 1:  # one box: views, no copies
-            (c0, r0), (cols, rows) = start[:, 0].tolist(), size.tolist()
-            raw = depth_raw[None, r0 : r0 + rows, c0 : c0 + cols]
-            rays = self._pixel_rays[:, None, r0 : r0 + rows, c0 : c0 + cols]
-        else:
-            raw = depth_raw.ravel().take(index)
-            rays = self._pixel_rays.reshape(7, -1).take(index, axis=1)
-        return self._splat(raw, rays, index, target_px, target_shape).reshape(count, *target_shape)
+        raw, rays = _cut(depth_raw, start, size, index), _cut(self._pixel_rays, start, size, index)
+        # One large box (ROI, full frame) is mostly winners: its tangent-plane terms are a view.
+        terms = _cut(self._normal_terms, start, size) if count == 1 else None
+        return self._splat(raw, rays, index, terms, target_px, target_shape).reshape(count, *target_shape)
 
     def _depth_boxes(
         self, depth_raw: np.ndarray, bounds: np.ndarray, full_box: np.ndarray | None
@@ -269,8 +265,7 @@ class DepthAligner:
         start, size = self._fit(*(self._slab(lo, hi, *self._w_span) if full_box is None else full_box))
         if not self._narrow_to_present or size.min() <= 0:
             return start, size
-        index = _box_index(start, size, self.depth_intr.width)
-        raw = depth_raw.ravel().take(index).reshape(start.shape[1], -1)
+        raw = _cut(depth_raw, start, size).reshape(start.shape[1], -1)
         valid = (raw >= self._raw_min) & (raw <= self._raw_max)
         # Windows without valid depth keep a one-depth slab (no depth pixel there can reach them).
         far = np.maximum(np.where(valid, raw, 0).max(axis=1), self._raw_min)
@@ -313,17 +308,19 @@ class DepthAligner:
         raw: np.ndarray,
         rays: np.ndarray,
         depth_index: np.ndarray,
+        box_terms: np.ndarray | None,
         target_px: np.ndarray,
         target_shape: tuple[int, int],
     ) -> np.ndarray:
         """Z-buffered footprint splatting of K depth boxes, each into its colour target rectangle.
 
         ``raw`` (K, rows, cols) uint16 and ``rays`` (7, K, rows, cols) (:attr:`_pixel_rays`) of
-        boxes of the depth pixels ``depth_index`` (K, rows, cols) (flat); the rectangles start at
-        colour pixels ``target_px`` (2, K) ``(u, v)``. Returns (K · th · tw,) float32 colour-frame
-        depth (m), 0 = hole. Footprints are clipped to the colour image and capped as in the full
-        frame, so a rectangle pixel gets the full-frame winner when its box holds every depth pixel
-        that can reach it, with its neighbours.
+        boxes of the depth pixels ``depth_index`` (K, rows, cols) (flat), optionally with their
+        tangent-plane terms ``box_terms`` (10, K, rows, cols) (else gathered for the winners only);
+        the rectangles start at colour pixels ``target_px`` (2, K) ``(u, v)``. Returns
+        (K · th · tw,) float32 colour-frame depth (m), 0 = hole. Footprints are clipped to the
+        colour image and capped as in the full frame, so a rectangle pixel gets the full-frame
+        winner when its box holds every depth pixel that can reach it, with its neighbours.
 
         Everything runs on the flattened boxes (contiguous 1-D arrays are far faster than small
         sliced 3-D ones): the right neighbour of pixel ``p`` is ``p + 1``, the lower ``p + cols``.
@@ -386,9 +383,16 @@ class DepthAligner:
             offsets = (np.arange(th)[:, None] * wc + np.arange(tw)).ravel()
             color = (target_px[1] * wc + target_px[0]).take(target) + offsets.take(rest)
             color_rays = self._color_rays.take(color, axis=1)
-            a = _surface_step(z, same_r, 1).take(src)
-            b = _surface_step(z, same_d, cols).take(src)
-            depth_c = self._refine(z.take(src), a, b, depth_index.ravel().take(src), color_rays, depth_c)
+            a, b = _surface_step(z, same_r, 1), _surface_step(z, same_d, cols)
+            if box_terms is not None:  # the normal over the boxes, then at the winners
+                terms = box_terms.reshape(10, size)
+                normal = (a * terms[0:3] + b * terms[3:6] + z * terms[6:9]).take(src, axis=1)
+                n_z_dot_ray = terms[9].take(src)
+            else:  # the winners' terms
+                terms = self._normal_terms.reshape(10, -1).take(depth_index.ravel().take(src), axis=1)
+                normal = a.take(src) * terms[0:3] + b.take(src) * terms[3:6] + z.take(src) * terms[6:9]
+                n_z_dot_ray = terms[9]
+            depth_c = self._refine(z.take(src), normal, n_z_dot_ray, color_rays, depth_c)
         values[pix] = depth_c
         return values
 
@@ -412,20 +416,17 @@ class DepthAligner:
     def _refine(
         self,
         z_src: np.ndarray,
-        a: np.ndarray,
-        b: np.ndarray,
-        depth_px: np.ndarray,
+        normal: np.ndarray,
+        n_z_dot_ray: np.ndarray,
         color_rays: np.ndarray,
         depth_c: np.ndarray,
     ) -> np.ndarray:
         """Depth where each colour ray ``(x, y, 1)`` (``color_rays``: (2, M)) meets the tangent plane
-        of its winning depth pixel (flat depth-image index ``depth_px``, raw depth ``z_src`` m,
-        steps ``a``, ``b`` m per pixel along u, v); ``depth_c`` where that is ill-posed."""
-        terms = self._normal_terms.take(depth_px, axis=1)
-        normal = a * terms[0:3] + b * terms[3:6] + z_src * terms[6:9]
+        (``normal`` (3, M), see ``__init__``) of its winning depth pixel (raw depth ``z_src`` m);
+        ``depth_c`` where that is ill-posed."""
         tx, ty, tz = self._t32
         # normal · p_center with p_center = z·ray + t.
-        num = z_src * z_src * terms[9]
+        num = z_src * z_src * n_z_dot_ray
         num += normal[0] * tx + normal[1] * ty + normal[2] * tz
         den = normal[0] * color_rays[0] + normal[1] * color_rays[1] + normal[2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -455,6 +456,18 @@ def _box_index(start: np.ndarray, size: np.ndarray, width: int) -> np.ndarray:
     cols, rows = size.tolist()
     first = start[1] * width + start[0]
     return first[:, None, None] + (np.arange(rows)[:, None] * width + np.arange(cols))
+
+
+def _cut(
+    image: np.ndarray, start: np.ndarray, size: np.ndarray, index: np.ndarray | None = None
+) -> np.ndarray:
+    """(..., H, W) image → (..., K, rows, cols) boxes (see :func:`_box_index`; ``index``: theirs if
+    already made). One box is a view, several are gathered."""
+    if start.shape[1] == 1:
+        (c0, r0), (cols, rows) = start[:, 0].tolist(), size.tolist()
+        return image[..., None, r0 : r0 + rows, c0 : c0 + cols]
+    index = _box_index(start, size, image.shape[-1]) if index is None else index
+    return image.reshape(*image.shape[:-2], -1).take(index, axis=-1)
 
 
 def _sliding(planes: np.ndarray, half: int, op: np.ufunc, fill: float) -> np.ndarray:
