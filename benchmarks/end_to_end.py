@@ -2,20 +2,22 @@
 
 Each run is a child process (``end_to_end.py --child BAG ROOT CONFIG.yaml WORKERS``) doing what
 ``python -m lerobot_handshadow.convert --bag BAG --repo-id bench/e2e --root ROOT --overwrite
---config CONFIG.yaml`` does (``convert_recordings``), with ``ObserveConfig(detect_workers=WORKERS)``;
-its resource usage (``os.wait4``) gives wall time, CPU time (user + system, all threads) and peak
-RSS. Recordings: the rendered 10 s sample (301 frames) and a 40 s recording looping its frames
-(1201 frames), both 640×480 RGB-D at 30 fps. Configurations: ``CONFIGS`` below. The interpreter
-start-up and imports (a child that only imports the converter) are reported separately; frames/s
-is given with and without them. Each output dataset is checked: its video must hold as many
-frames as its table (LeRobot's streaming encoder drops frames when its queue stays full).
+--config CONFIG.yaml`` does (``convert_recordings``), with ``ObserveConfig(detect_workers=WORKERS)``.
+Wall time and CPU time (user + system of the converter and its writer process, from ``os.wait4``)
+are measured; peak memory is the largest sum of the resident sizes of the converter's process
+tree, sampled every 50 ms. Recordings: the rendered 10 s sample (301 frames) and a 40 s recording
+looping its frames (1201 frames), both 640×480 RGB-D at 30 fps. frames/s counts every second from
+the command's start (interpreter, imports, dataset creation and finalising included); the
+*marginal* rate (1201 − 301 frames) / (t_40s − t_10s) is the speed on a longer recording with those
+fixed costs removed. Each output dataset is checked: its video must hold as many frames as its table.
 
-    .venv/bin/python benchmarks/end_to_end.py [--repeats 3] [--long-repeats 1] [--configs default h264]
+    .venv/bin/python benchmarks/end_to_end.py [--repeats 3] [--configs default av1]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -26,6 +28,7 @@ from pathlib import Path
 
 import av
 import numpy as np
+import psutil
 from bench_common import (
     BENCH_DIR,
     REPO,
@@ -40,11 +43,13 @@ from bench_common import (
 from lerobot_handshadow.convert.bag_reader import open_recording
 
 CONFIGS: dict[str, tuple[str, int]] = {
-    "default": ("", 1),
+    "default (h264 ultrafast crf 26)": ("", 1),
+    "h264 veryfast crf 23": ("output: {preset: veryfast, crf: 23}\n", 1),
+    "AV1 (LeRobot's codec, 1 thread)": ("output: {vcodec: libsvtav1, preset: null, crf: null}\n", 1),
+    "AV1, all encoder threads": (
+        "output: {vcodec: libsvtav1, preset: null, crf: null, encoder_threads: null}\n", 1),
+    "num_hands: 2": ("detector: {num_hands: 2}\n", 1),
     "2 detectors": ("", 2),
-    "num_hands=1": ("detector: {num_hands: 1}\n", 1),
-    "h264": ("output: {vcodec: h264}\n", 1),
-    "num_hands=1 + h264 + 2 detectors": ("detector: {num_hands: 1}\noutput: {vcodec: h264}\n", 2),
 }
 """Per benchmarked configuration: YAML overrides of ``ConvertConfig`` and detector workers."""
 TARGET_FPS = 60.0
@@ -53,19 +58,27 @@ PAPER_FPS = 1000.0 / 213.0
 
 
 def run_child(args: list[str]) -> dict[str, float]:
-    """Run ``python args`` and return its wall time, CPU time and peak RSS."""
+    """Run ``python args``; its wall time, CPU time (with its reaped children) and peak tree RSS."""
     start = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, *args], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
-    assert proc.stdout is not None
-    output = proc.stdout.read()
-    _, status, usage = os.wait4(proc.pid, 0)
+    log = BENCH_DIR / "e2e_child.log"
+    with log.open("wb") as sink:
+        proc = subprocess.Popen([sys.executable, *args], cwd=REPO, stdout=sink, stderr=subprocess.STDOUT)
+        tree = psutil.Process(proc.pid)
+        peak_rss = 0
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            with contextlib.suppress(psutil.Error):  # a process of the tree just ended
+                processes = [tree, *tree.children(recursive=True)]
+                peak_rss = max(peak_rss, sum(p.memory_info().rss for p in processes))
+            time.sleep(0.05)
     wall = time.perf_counter() - start
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode != 0:
-        tail = output.decode(errors="replace")[-3000:]
+        tail = log.read_text(errors="replace")[-3000:]
         raise RuntimeError(f"python {' '.join(args)} failed ({proc.returncode}):\n{tail}")
-    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": usage.ru_maxrss / 1024.0}
+    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": peak_rss / 2**20}
 
 
 def child(bag: str, root: str, config_yaml: str, workers: str) -> None:
@@ -93,14 +106,9 @@ def main() -> None:
     if sys.argv[1:2] == ["--child"]:
         child(*sys.argv[2:6])
         return
-    if sys.argv[1:2] == ["--child-import"]:
-        import lerobot_handshadow.convert.pipeline  # noqa: F401
-        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3, help="runs per configuration on the 10 s recording")
-    parser.add_argument("--long-repeats", type=int, default=1, help="runs on the 40 s recording")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per configuration and recording")
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
-    parser.add_argument("--long-configs", nargs="+", default=["default"], choices=list(CONFIGS))
     parser.add_argument("--name", default="end_to_end", help="JSON file name in outputs/bench/")
     args = parser.parse_args()
     bags = {"10 s": sample_bag(10.0), "40 s": looped_bag(40.0)}
@@ -112,47 +120,53 @@ def main() -> None:
     config_dir.mkdir(parents=True, exist_ok=True)
     root = BENCH_DIR / "e2e_dataset"
     script = str(Path(__file__).resolve())
-    startup = [run_child([script, "--child-import"]) for _ in range(3)]
-    startup_s = float(np.median([s["wall_s"] for s in startup]))
-    startup_rss = float(np.median([s["peak_rss_mb"] for s in startup]))
 
     results = []
-    plan = [(b, c, args.repeats) for b in ("10 s",) for c in args.configs]
-    plan += [("40 s", c, args.long_repeats) for c in args.long_configs]
-    for bag_name, config_name, repeats in plan:
+    for config_name in args.configs:
         overrides, workers = CONFIGS[config_name]
         config_path = ""
         if overrides:
-            path = config_dir / f"{config_name.replace(' ', '').replace('+', '_').replace('=', '')}.yaml"
+            path = config_dir / f"{''.join(c for c in config_name if c.isalnum())}.yaml"
             path.write_text(overrides)
             config_path = str(path)
-        cli = [script, "--child", str(bags[bag_name]), str(root), config_path, str(workers)]
-        runs = [run_child(cli) for _ in range(repeats)]
-        table_frames, video_frames = video_frames_in(root)
-        wall = float(np.median([r["wall_s"] for r in runs]))
-        n = n_frames[bag_name]
-        results.append({
-            "recording": bag_name, "config": config_name, "frames": n, "runs": runs,
-            "wall_s": wall, "cpu_s": float(np.median([r["cpu_s"] for r in runs])),
-            "fps": n / wall, "fps_without_startup": n / max(wall - startup_s, 1e-9),
-            "peak_rss_mb": float(np.median([r["peak_rss_mb"] for r in runs])),
-            "dataset_frames": table_frames, "video_frames": video_frames,
-            "config_yaml": overrides, "detect_workers": workers,
-        })
+        per_bag = {}
+        for bag_name, bag in bags.items():
+            cli = [script, "--child", str(bag), str(root), config_path, str(workers)]
+            runs = [run_child(cli) for _ in range(args.repeats)]
+            table_frames, video_frames = video_frames_in(root)
+            per_bag[bag_name] = {
+                "frames": n_frames[bag_name], "runs": runs,
+                "wall_s": float(np.median([r["wall_s"] for r in runs])),
+                "cpu_s": float(np.median([r["cpu_s"] for r in runs])),
+                "peak_rss_mb": float(np.median([r["peak_rss_mb"] for r in runs])),
+                "dataset_frames": table_frames, "video_frames": video_frames,
+            }
+        short, long = per_bag["10 s"], per_bag["40 s"]
+        marginal = (long["frames"] - short["frames"]) / max(long["wall_s"] - short["wall_s"], 1e-9)
+        results.append({"config": config_name, "config_yaml": overrides, "detect_workers": workers,
+                        "recordings": per_bag, "marginal_fps": marginal})
     shutil.rmtree(root, ignore_errors=True)
 
     print(machine_markdown(machine_info()))
-    print(f"\nStart-up (interpreter + imports): {startup_s:.2f} s, peak RSS {startup_rss:.0f} MB "
-          "(median of 3)\n")
-    rows = [[r["recording"], r["config"], str(r["frames"]), f"{r['wall_s']:.1f}",
-             f"{r['cpu_s'] / r['wall_s']:.2f}", f"{r['fps']:.1f}", f"{r['fps_without_startup']:.1f}",
-             f"{r['peak_rss_mb']:.0f}",
-             f"{r['video_frames']}/{r['dataset_frames']}"] for r in results]
-    print(markdown_table(["recording", "config", "frames", "wall s", "cores used", "frames/s",
-                          "frames/s w/o start-up", "peak RSS MB", "video/table frames"], rows))
-    print(f"\nTarget ≥ {TARGET_FPS:g} frames/s; paper ≈ {PAPER_FPS:.1f} frames/s (213 ms/frame).")
-    path = write_json(args.name, {"startup_s": startup_s, "startup_peak_rss_mb": startup_rss,
-                                     "results": results})
+    rows = []
+    for r in results:
+        short, long = r["recordings"]["10 s"], r["recordings"]["40 s"]
+        rows.append([
+            r["config"],
+            f"{short['frames'] / short['wall_s']:.1f} ({short['wall_s']:.1f} s)",
+            f"{long['frames'] / long['wall_s']:.1f} ({long['wall_s']:.1f} s)",
+            f"**{r['marginal_fps']:.1f}**",
+            f"{long['cpu_s'] / long['wall_s']:.2f}",
+            f"{short['peak_rss_mb']:.0f} / {long['peak_rss_mb']:.0f}",
+            f"{short['video_frames']}/{short['dataset_frames']}, "
+            f"{long['video_frames']}/{long['dataset_frames']}",
+        ])
+    print(markdown_table(["configuration", "10 s: frames/s (wall)", "40 s: frames/s (wall)",
+                          "marginal frames/s", "cores used (40 s)", "peak RSS MB 10 s / 40 s",
+                          "video/table frames"], rows))
+    print(f"\nMedian of {args.repeats} runs. Target ≥ {TARGET_FPS:g} frames/s; paper ≈ {PAPER_FPS:.1f} "
+          "frames/s (213 ms/frame).")
+    path = write_json(args.name, {"repeats": args.repeats, "results": results})
     print(f"written {path}")
 
 

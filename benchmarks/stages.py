@@ -4,13 +4,16 @@ Each stage runs alone over every frame of a recording (default: the rendered 10 
 640×480 at 30 fps; ``--bag`` for another) with the converter's default configuration:
 
 * bag decode: colour + depth messages → arrays on the constant-rate timeline (``iter_frames``);
-* detection: MediaPipe VIDEO mode, ``num_hands`` 2 (default) and 1; hand selection;
-* ROI depth alignment around the detected hand (default, ``refine=False``, and a full frame);
+* detection: MediaPipe VIDEO mode, ``num_hands`` 1 (default) and 2; hand selection;
+* depth alignment in the 21 landmark windows (default); for reference the hand's bounding box
+  (with and without ``refine``) and the full frame;
 * deprojection (window-median depth, MCP fallback, 50 % rule);
 * offline retargeting: landmark bridging + smoothing, target pose, gripper, IK (warm-started),
   joint smoothing + limits, follower units (each timed over the whole track, divided by frames);
+* the writer process's second decode of the colour frames;
 * dataset writing without video (``add_frame`` / ``save_episode`` / ``finalize`` of action and state);
-* video encoding with LeRobot's streaming encoder (default AV1 and the h264 alternative).
+* video encoding with LeRobot's streaming encoder on the converter's encoder threads (the default
+  x264 settings, x264 veryfast, and LeRobot's default AV1).
 
 Wall time and process CPU time (all threads) are both reported: on a shared machine the CPU
 time is the steadier number. Prints a markdown table and writes ``outputs/bench/stages.json``.
@@ -47,13 +50,15 @@ from lerobot_handshadow.convert.bag_reader import open_recording
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, dataset_features
 from lerobot_handshadow.convert.deproject import deproject_landmarks
+from lerobot_handshadow.convert.episode_writer import without_image_embedding
 from lerobot_handshadow.convert.extrinsics import camera_to_base
-from lerobot_handshadow.convert.gripper import GripperEstimator
-from lerobot_handshadow.convert.hand_pose import gripper_target_from_landmarks
+from lerobot_handshadow.convert.frame_gate import episode_frames
+from lerobot_handshadow.convert.gripper import gripper_angles, opening_angles
+from lerobot_handshadow.convert.hand_pose import gripper_targets_from_landmarks
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.joint_smoothing import smooth_joints
-from lerobot_handshadow.convert.observe import HandObservations, hand_roi_px
+from lerobot_handshadow.convert.observe import HandObservations
 from lerobot_handshadow.robot.ik import solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import joints_to_action
@@ -77,9 +82,22 @@ def repeat(fn: Callable[[], object], repeats: int) -> list[Timing]:
     return [timed(fn)[1] for _ in range(repeats)]
 
 
+def hand_roi_px(uv_px: np.ndarray, margin_px: int, width: int, height: int) -> tuple[int, int, int, int]:
+    """Bounding box (u0, v0, u1, v1) of the landmarks grown by ``margin_px``, clipped to the image."""
+    u0, v0 = np.floor(np.nanmin(uv_px, axis=0)).astype(int) - margin_px
+    u1, v1 = np.ceil(np.nanmax(uv_px, axis=0)).astype(int) + margin_px + 1
+    return max(u0, 0), max(v0, 0), min(u1, width), min(v1, height)
+
+
 def load_frames(bag: Path, fps: float) -> list[RGBDFrame]:
     with open_recording(bag) as rec:
         return list(rec.iter_frames(fps=fps, with_depth=True, align=False))
+
+
+def stream_frames(bag: Path, fps: float, with_depth: bool) -> int:
+    """Decode every frame and drop it, as the converter's streaming passes do."""
+    with open_recording(bag) as rec:
+        return sum(1 for _ in rec.iter_frames(fps=fps, with_depth=with_depth, align=False))
 
 
 def detect_all(frames: list[RGBDFrame], num_hands: int) -> list[list[HandDetection]]:
@@ -101,8 +119,7 @@ def observations(
         if hand is None:
             continue
         uv[k] = hand.uv_px
-        roi = hand_roi_px(hand.uv_px, config.deproject.window_px, intr.width, intr.height)
-        depth_m = aligner.align(frame.depth_raw, roi_px=roi)
+        depth_m = aligner.align_windows(frame.depth_raw, hand.uv_px, config.deproject.window_px)
         p_cam[k], ok[k], accepted[k] = deproject_landmarks(hand.uv_px, depth_m, intr, config.deproject)
     t = np.array([f.t_s for f in frames])
     return HandObservations(t_s=t, t_color_s=t, t_depth_s=t, uv_px=uv, detected=np.isfinite(uv[:, 0, 0]),
@@ -115,38 +132,27 @@ def retarget_stages(obs: HandObservations, config: ConvertConfig, fps: float, re
     n = len(obs.t_s)
     p_cam, ok, _ = rt.bridge_and_smooth_landmarks(obs, config)
     p_base = cam_to_base.apply(p_cam)
-
-    def targets() -> tuple[np.ndarray, np.ndarray]:
-        T = np.full((n, 4, 4), np.nan)
-        valid = np.zeros(n, dtype=bool)
-        for t in range(n):
-            has_hand = bool(ok[t].any())
-            target = gripper_target_from_landmarks(p_base[t], ok[t], config.hand_pose) if has_hand else None
-            if target is not None:
-                T[t], valid[t] = target.T_base_tool, True
-        return T, valid
+    targets = gripper_targets_from_landmarks(p_base, ok, config.hand_pose)
+    T_target, valid = targets.T_base_tool, targets.valid
 
     def gripper() -> np.ndarray:
-        estimator = GripperEstimator(config.gripper)
-        return np.array([estimator.update(p_base[t] if ok[t].any() else None, ok[t] if ok[t].any() else None)
-                         .angle_rad for t in range(n)])
+        return gripper_angles(opening_angles(p_base, ok, config.gripper)[0], config.gripper)
 
-    T_target, valid = targets()
-    g_raw = gripper()
     ik = solve_ik_trajectory(chain, T_target, valid, np.zeros(chain.n_joints), config.ik)
-    q6_raw = np.concatenate([ik.q_rad, g_raw[:, None]], axis=1)
+    q6_raw = np.concatenate([ik.q_rad, gripper()[:, None]], axis=1)
     q6_raw[~valid] = np.nan
     q6 = smooth_joints(q6_raw, valid, fps, config.joint_smoothing)
-    q6_held, _ = rt.hold_and_trim(q6, valid, config.gaps.trim_ends)
+    q6_held = rt.hold_last(q6, valid)
     stages: dict[str, Callable[[], object]] = {
         "landmark bridging + smoothing": lambda: rt.bridge_and_smooth_landmarks(obs, config),
         "camera → base": lambda: cam_to_base.apply(p_cam),
-        "target pose": targets,
+        "target pose": lambda: gripper_targets_from_landmarks(p_base, ok, config.hand_pose),
         "IK (5 joints, warm-started)": lambda: solve_ik_trajectory(
             chain, T_target, valid, np.zeros(chain.n_joints), config.ik),
         "gripper": gripper,
         "joint smoothing + limits": lambda: smooth_joints(q6_raw, valid, fps, config.joint_smoothing),
-        "hold/trim + units": lambda: (rt.hold_and_trim(q6, valid, config.gaps.trim_ends),
+        "hold/trim + units": lambda: (rt.hold_last(q6, valid),
+                                      episode_frames(obs.hand_accepted, config.gaps.trim_ends),
                                       joints_to_action(q6_held[:, :5], q6_held[:, 5], config.output.units)),
     }
     out = {name: median_timing(repeat(fn, repeats), n) for name, fn in stages.items()}
@@ -157,7 +163,8 @@ def retarget_stages(obs: HandObservations, config: ConvertConfig, fps: float, re
 
 
 def dataset_writing(actions: np.ndarray, fps: int, config: ConvertConfig, repeats: int) -> dict[str, float]:
-    """``add_frame`` + ``save_episode`` + ``finalize`` of action and state only (no video)."""
+    """``create`` + ``add_frame`` + ``save_episode`` + ``finalize`` of action and state only (no video),
+    as the converter's writer process does them."""
     features = {k: v for k, v in dataset_features(480, 640, config.output).items() if v["dtype"] != "video"}
     actions = actions.astype(np.float32)
 
@@ -168,7 +175,8 @@ def dataset_writing(actions: np.ndarray, fps: int, config: ConvertConfig, repeat
                                        robot_type=ROBOT_TYPE, use_videos=False)
             for a in actions:
                 ds.add_frame({"action": a, "observation.state": a, "task": config.task})
-            ds.save_episode()
+            with without_image_embedding(ds):  # as the converter saves
+                ds.save_episode()
             ds.finalize()
         finally:
             shutil.rmtree(root.parent, ignore_errors=True)
@@ -176,14 +184,18 @@ def dataset_writing(actions: np.ndarray, fps: int, config: ConvertConfig, repeat
     return median_timing(repeat(write, repeats), len(actions))
 
 
-def video_encoding(frames: list[RGBDFrame], fps: int, encoder: RGBEncoderConfig, repeats: int) -> dict:
-    """LeRobot's streaming encoder (the one the converter uses) on the colour frames."""
+def video_encoding(
+    frames: list[RGBDFrame], fps: int, encoder: RGBEncoderConfig, threads: int | None, repeats: int
+) -> dict:
+    """LeRobot's streaming encoder (the one the converter uses, with its thread count) on the colour
+    frames, including LeRobot's per-frame colour conversion and image statistics."""
     key = "observation.images.egocentric"
 
     def encode() -> None:
         tmp = Path(tempfile.mkdtemp(prefix="handshadow-bench-"))
         try:
-            enc = StreamingVideoEncoder(fps, rgb_encoder=encoder, queue_maxsize=len(frames) + 1)
+            enc = StreamingVideoEncoder(fps, rgb_encoder=encoder, queue_maxsize=len(frames) + 1,
+                                        encoder_threads=threads)
             enc.start_episode([key], tmp)
             for f in frames:
                 enc.feed_frame(key, f.color_rgb)
@@ -211,8 +223,10 @@ def main() -> None:
     frames = load_frames(bag, fps)
     n = len(frames)
     results: dict[str, dict[str, float]] = {}
-    results["bag decode (colour + depth)"] = median_timing(
-        repeat(lambda: load_frames(bag, fps), args.repeats), n)
+    results["bag decode, pass 1 (colour + depth)"] = median_timing(
+        repeat(lambda: stream_frames(bag, fps, with_depth=True), args.repeats), n)
+    results["bag decode, writer (colour)"] = median_timing(
+        repeat(lambda: stream_frames(bag, fps, with_depth=False), args.repeats), n)
 
     few = frames[: args.detect_frames]
     detections = detect_all(frames, config.detector.num_hands)
@@ -230,16 +244,19 @@ def main() -> None:
     if not seen:
         raise SystemExit(f"{bag}: MediaPipe found no hand; cannot time alignment and deprojection")
     rois = [hand_roi_px(h.uv_px, config.deproject.window_px, intr.width, intr.height) for _, h in seen]
+    window = config.deproject.window_px
+    results["depth alignment in the 21 landmark windows (default)"] = median_timing(repeat(lambda: [
+        aligner.align_windows(f.depth_raw, h.uv_px, window) for f, h in seen], args.repeats), len(seen))
     fast = DepthAligner(aligner.depth_intr, aligner.color_intr, aligner.depth_to_color, aligner.depth_units_m,
                         AlignConfig(refine=False))
-    for name, al, full in (("ROI depth alignment (default)", aligner, False),
-                           ("ROI depth alignment (refine=False)", fast, False),
+    for name, al, full in (("ROI depth alignment, hand box (reference)", aligner, False),
+                           ("ROI depth alignment, refine=False (reference)", fast, False),
                            ("full-frame alignment (reference)", aligner, True)):
         def align(al: DepthAligner = al, full: bool = full) -> list[np.ndarray]:
             return [al.align(f.depth_raw, roi_px=None if full else roi)
                     for (f, _), roi in zip(seen, rois, strict=True)]
         results[name] = median_timing(repeat(align, args.repeats), len(seen))
-    depths = [aligner.align(f.depth_raw, roi_px=roi) for (f, _), roi in zip(seen, rois, strict=True)]
+    depths = [aligner.align_windows(f.depth_raw, h.uv_px, window) for f, h in seen]
     results["deprojection"] = median_timing(repeat(lambda: [
         deproject_landmarks(h.uv_px, d, intr, config.deproject)
         for (_, h), d in zip(seen, depths, strict=True)
@@ -252,13 +269,15 @@ def main() -> None:
     results.update(retarget_times)
     traj = rt.retarget(obs, config, load_chain(), camera_to_base(config.camera), fps)
     results["dataset writing (no video)"] = dataset_writing(traj.action, int(fps), config, args.repeats)
-    for label, enc in (("video encoding AV1 (LeRobot default: libsvtav1 crf 30, g 2)", RGBEncoderConfig()),
-                       ("video encoding h264 (crf 23, g 2, preset veryfast)",
-                        RGBEncoderConfig(vcodec="h264", crf=23, preset="veryfast"))):
-        results[label] = video_encoding(frames, int(fps), enc, args.repeats)
+    default = RGBEncoderConfig(**config.output.encoder_options())
+    default_label = f"video encoding, default: {default.vcodec} {default.preset} crf {default.crf}"
+    for label, enc in ((default_label, default),
+                       ("video encoding, h264 veryfast crf 23", RGBEncoderConfig(vcodec="h264", crf=23,
+                                                                                 preset="veryfast")),
+                       ("video encoding, AV1 (LeRobot's default, libsvtav1 12 crf 30)", RGBEncoderConfig())):
+        results[label] = video_encoding(frames, int(fps), enc, config.output.encoder_threads, args.repeats)
 
-    excluded = ("detection", "video encoding", "full-frame", "refine=False", "retarget() total",
-                "hand selection")
+    excluded = ("detection", "video encoding", "(reference)", "retarget() total", "hand selection")
     budget_rows = [k for k in results if not any(x in k for x in excluded)] + ["hand selection"]
     budget = {k: sum(results[r][k] for r in budget_rows) for k in ("wall_ms", "cpu_ms")}
     info = machine_info()

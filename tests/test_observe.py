@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from lerobot_handshadow.convert.bag_reader import open_recording
-from lerobot_handshadow.convert.deproject import DeprojectConfig
+from lerobot_handshadow.convert.deproject import DeprojectConfig, deproject_landmarks
 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig, HandSelector
-from lerobot_handshadow.convert.observe import ObserveConfig, hand_roi_px, observe_hand
+from lerobot_handshadow.convert.observe import ObserveConfig, observe_hand
 
 
 def _observe(converted_dataset, workers: int):
@@ -39,6 +39,18 @@ def test_parallel_detectors_give_the_sequential_result_in_order(converted_datase
     assert np.nanmedian(error_mm) < 15.0  # depth of the visible surface, not the joint centre
 
 
-def test_hand_roi_is_clipped_to_the_image() -> None:
-    uv = np.array([[-5.0, 10.0], [30.0, 478.0]])
-    assert hand_roi_px(uv, 4, 640, 480) == (0, 6, 35, 480)
+def test_window_alignment_deprojects_like_the_full_frame(converted_dataset) -> None:
+    """Pass 1 aligns depth only in the landmark windows; the 3-D landmarks equal a full-frame run's."""
+    obs = _observe(converted_dataset, 1)
+    with open_recording(converted_dataset.bag) as recording:
+        aligner, intr = recording.aligner, recording.color_intrinsics
+        checked = 0
+        for frame in recording.iter_frames(fps=converted_dataset.fps, with_depth=True, align=False):
+            k = frame.index
+            if not obs.detected[k] or k % 5:
+                continue
+            full = deproject_landmarks(obs.uv_px[k], aligner.align(frame.depth_raw), intr, DeprojectConfig())
+            np.testing.assert_array_equal(obs.p_cam_m[k], full.p_cam_m)
+            assert obs.hand_accepted[k] == full.accepted
+            checked += 1
+    assert checked >= 10

@@ -3,7 +3,7 @@
 Streaming: frames are decoded in one background thread and detected in another, while this
 thread selects, aligns and deprojects the previous frame; only per-frame landmark arrays are kept
 (≈ 1 kB/frame), so memory stays flat in recording length. Depth is aligned to the colour image
-only in a window around the detected hand, which is all the deprojection needs.
+only in the landmark windows the deprojection reads (``DepthAligner.align_windows``).
 
 With several detectors (e.g. one MediaPipe instance per CPU core) the timeline is cut into chunks
 of ``ObserveConfig.chunk_frames`` and chunk ``k`` is detected by detector ``k mod n``, in parallel;
@@ -83,13 +83,6 @@ class HandObservations:
     """How the recording was resampled onto the constant-rate timeline."""
 
 
-def hand_roi_px(uv_px: np.ndarray, margin_px: int, width: int, height: int) -> tuple[int, int, int, int]:
-    """Bounding box (u0, v0, u1, v1) of the landmarks grown by ``margin_px``, clipped to the image."""
-    u0, v0 = np.floor(np.nanmin(uv_px, axis=0)).astype(int) - margin_px
-    u1, v1 = np.ceil(np.nanmax(uv_px, axis=0)).astype(int) + margin_px + 1
-    return max(u0, 0), max(v0, 0), min(u1, width), min(v1, height)
-
-
 def _detect_chunk(
     detector: HandDetector, warmup: Sequence[RGBDFrame], chunk: Sequence[RGBDFrame]
 ) -> list[tuple[RGBDFrame, list[HandDetection]]]:
@@ -160,7 +153,6 @@ def observe_hand(
         raise ValueError("observe_hand needs at least one hand detector")
     intr = recording.color_intrinsics
     aligner = recording.aligner
-    margin_px = deproject.window_px
     columns: dict[str, list] = {k: [] for k in ("t", "tc", "td", "uv", "det", "p", "ok", "acc")}
     frames = prefetch(recording.iter_frames(fps=fps, with_depth=True, align=False), config.prefetch_frames)
     total = int(recording.duration_s * fps) + 1
@@ -175,8 +167,7 @@ def observe_hand(
         accepted = False
         if hand is not None:
             uv = hand.uv_px
-            roi = hand_roi_px(uv, margin_px, intr.width, intr.height)
-            depth_m = aligner.align(frame.depth_raw, roi_px=roi)
+            depth_m = aligner.align_windows(frame.depth_raw, uv, deproject.window_px)
             p_cam, ok, accepted = deproject_landmarks(uv, depth_m, intr, deproject)
         for key, value in zip(
             columns,
