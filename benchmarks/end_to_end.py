@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import shutil
@@ -44,6 +45,7 @@ from lerobot_handshadow.convert.bag_reader import open_recording
 
 CONFIGS: dict[str, tuple[str, int]] = {
     "default (h264 ultrafast crf 26)": ("", 1),
+    "2 encoder threads": ("output: {encoder_threads: 2}\n", 1),
     "h264 veryfast crf 23": ("output: {preset: veryfast, crf: 23}\n", 1),
     "AV1 (LeRobot's codec, 1 thread)": ("output: {vcodec: libsvtav1, preset: null, crf: null}\n", 1),
     "AV1, all encoder threads": (
@@ -87,7 +89,7 @@ def child(bag: str, root: str, config_yaml: str, workers: str) -> None:
     from lerobot_handshadow.convert.pipeline import convert_recordings
 
     config = load_config(config_yaml or None)
-    config.observe.detect_workers = int(workers)
+    config.observe = dataclasses.replace(config.observe, detect_workers=int(workers))
     convert_recordings([Path(bag)], "bench/e2e", Path(root), config, overwrite=True, progress=False)
 
 

@@ -119,7 +119,7 @@ def observations(
         if hand is None:
             continue
         uv[k] = hand.uv_px
-        depth_m = aligner.align_windows(frame.depth_raw, hand.uv_px, config.deproject.window_px)
+        depth_m = aligner.align_window_stack(frame.depth_raw, hand.uv_px, config.deproject.window_px)
         p_cam[k], ok[k], accepted[k] = deproject_landmarks(hand.uv_px, depth_m, intr, config.deproject)
     t = np.array([f.t_s for f in frames])
     return HandObservations(t_s=t, t_color_s=t, t_depth_s=t, uv_px=uv, detected=np.isfinite(uv[:, 0, 0]),
@@ -246,7 +246,7 @@ def main() -> None:
     rois = [hand_roi_px(h.uv_px, config.deproject.window_px, intr.width, intr.height) for _, h in seen]
     window = config.deproject.window_px
     results["depth alignment in the 21 landmark windows (default)"] = median_timing(repeat(lambda: [
-        aligner.align_windows(f.depth_raw, h.uv_px, window) for f, h in seen], args.repeats), len(seen))
+        aligner.align_window_stack(f.depth_raw, h.uv_px, window) for f, h in seen], args.repeats), len(seen))
     fast = DepthAligner(aligner.depth_intr, aligner.color_intr, aligner.depth_to_color, aligner.depth_units_m,
                         AlignConfig(refine=False))
     for name, al, full in (("ROI depth alignment, hand box (reference)", aligner, False),
@@ -256,7 +256,7 @@ def main() -> None:
             return [al.align(f.depth_raw, roi_px=None if full else roi)
                     for (f, _), roi in zip(seen, rois, strict=True)]
         results[name] = median_timing(repeat(align, args.repeats), len(seen))
-    depths = [aligner.align_windows(f.depth_raw, h.uv_px, window) for f, h in seen]
+    depths = [aligner.align_window_stack(f.depth_raw, h.uv_px, window) for f, h in seen]
     results["deprojection"] = median_timing(repeat(lambda: [
         deproject_landmarks(h.uv_px, d, intr, config.deproject)
         for (_, h), d in zip(seen, depths, strict=True)

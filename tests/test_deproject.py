@@ -155,3 +155,37 @@ def test_bad_inputs_are_reported() -> None:
         deproject_landmarks(uv, depth, Intrinsics(640, 480, 600, 600, 320, 240, "ftheta", (0.1, 0, 0, 0, 0)))
     with pytest.raises(ValueError, match="odd"):
         DeprojectConfig(window_px=4)
+
+
+def _window_stack(uv: np.ndarray, depth: np.ndarray, w: int) -> np.ndarray:
+    """The (21, w, w) windows of ``depth`` around ``rint(uv)``, 0 outside the image or for NaN rows,
+    laid out like ``DepthAligner.align_window_stack``."""
+    stack = np.zeros((len(uv), w, w), dtype=depth.dtype)
+    for i, center in enumerate(uv):
+        if not np.isfinite(center).all():
+            continue
+        u0, v0 = np.rint(center).astype(int) - w // 2
+        for j in range(w):
+            for k in range(w):
+                if 0 <= v0 + j < depth.shape[0] and 0 <= u0 + k < depth.shape[1]:
+                    stack[i, j, k] = depth[v0 + j, u0 + k]
+    return stack
+
+
+@pytest.mark.parametrize("window_px", [1, 5, 7])
+def test_window_stack_deprojects_like_the_image(window_px: int) -> None:
+    rng = np.random.default_rng(11)
+    p_cam = _landmark_grid(PINHOLE, rng)
+    depth = _render_depth(p_cam, PINHOLE, radius_px=2)
+    depth[rng.random(depth.shape) < 0.3] = 0.0  # holes
+    uv = project_points(PINHOLE, p_cam)
+    uv[3] = np.nan  # a missing landmark
+    uv[4] = (0.4, 478.6)  # a window poking out of the image
+    config = DeprojectConfig(window_px=window_px)
+    from_image = deproject_landmarks(uv, depth, PINHOLE, config)
+    from_stack = deproject_landmarks(uv, _window_stack(uv, depth, window_px), PINHOLE, config)
+    np.testing.assert_array_equal(from_stack.p_cam_m, from_image.p_cam_m)
+    np.testing.assert_array_equal(from_stack.valid, from_image.valid)
+    assert from_stack.accepted == from_image.accepted and not from_stack.valid[3]
+    with pytest.raises(ValueError, match="landmark windows"):
+        deproject_landmarks(uv, np.zeros((21, window_px + 2, window_px + 2)), PINHOLE, config)

@@ -66,11 +66,21 @@ def _window_offsets(window_px: int) -> tuple[np.ndarray, np.ndarray]:
     return du.ravel(), dv.ravel()
 
 
+def window_median(windows_m: np.ndarray, config: DeprojectConfig = DeprojectConfig()) -> np.ndarray:
+    """(N,) median of the valid depths (m) of each window ``windows_m`` (N, w²); NaN where none is."""
+    ok = (windows_m >= config.min_depth_m) & (windows_m <= config.max_depth_m)  # NaN compares False
+    count = ok.sum(axis=1)
+    ordered = np.sort(np.where(ok, windows_m, np.inf), axis=1)
+    rows = np.arange(len(ordered))
+    median = 0.5 * (ordered[rows, np.maximum(count - 1, 0) // 2] + ordered[rows, count // 2])
+    return np.where(count > 0, median, np.nan)
+
+
 def sample_depth(
     uv_px: np.ndarray, depth_m: np.ndarray, config: DeprojectConfig = DeprojectConfig()
 ) -> np.ndarray:
-    """(N,) robust depth (m) at pixels ``uv_px`` (N, 2): median of the valid pixels in the window,
-    NaN where the window holds none (or the pixel is NaN / outside the image)."""
+    """(N,) robust depth (m) at pixels ``uv_px`` (N, 2) of the depth image ``depth_m`` (H, W): the
+    :func:`window_median` of the window, NaN where it holds none (or the pixel is NaN / outside)."""
     H, W = depth_m.shape
     center = np.rint(uv_px)
     center[~np.isfinite(center).all(axis=1)] = -1e6
@@ -78,31 +88,31 @@ def sample_depth(
     du, dv = _window_offsets(config.window_px)
     uu, vv = center[:, :1] + du, center[:, 1:] + dv  # (N, w²)
     d = depth_m.take(vv * W + uu, mode="clip")
-    ok = (d >= config.min_depth_m) & (d <= config.max_depth_m)  # NaN compares False
     half = config.window_px // 2
     if center.min() < half or center[:, 0].max() >= W - half or center[:, 1].max() >= H - half:
-        ok &= (uu >= 0) & (uu < W) & (vv >= 0) & (vv < H)  # some window pokes out of the image
-    count = ok.sum(axis=1)
-    ordered = np.sort(np.where(ok, d, np.inf), axis=1)
-    rows = np.arange(len(ordered))
-    median = 0.5 * (ordered[rows, np.maximum(count - 1, 0) // 2] + ordered[rows, count // 2])
-    return np.where(count > 0, median, np.nan)
+        d = np.where((uu >= 0) & (uu < W) & (vv >= 0) & (vv < H), d, 0.0)  # a window pokes out
+    return window_median(d, config)
 
 
 def deproject_landmarks(
     uv_px: np.ndarray, depth_m: np.ndarray, intr: Intrinsics, config: DeprojectConfig = DeprojectConfig()
 ) -> DeprojectedHand:
-    """21 landmarks ``uv_px`` (21, 2) (NaN = missing) with the colour-aligned depth image
-    ``depth_m`` (H, W, metres, 0 = no data) → camera-frame points, validity and acceptance."""
+    """21 landmarks ``uv_px`` (21, 2) (NaN = missing) with colour-aligned depth (metres, 0 = no data)
+    → camera-frame points, validity and acceptance. ``depth_m``: the (H, W) depth image, or the
+    (21, w, w) windows around the landmarks (``DepthAligner.align_window_stack``, w = ``window_px``)."""
     uv_px = np.asarray(uv_px, dtype=np.float64)
     if uv_px.shape != (NUM_LANDMARKS, 2):
         raise ValueError(f"uv_px must have shape (21, 2), got {uv_px.shape}")
-    if depth_m.ndim != 2 or depth_m.shape != (intr.height, intr.width):
+    w = config.window_px
+    if depth_m.shape == (NUM_LANDMARKS, w, w):
+        z = window_median(depth_m.reshape(NUM_LANDMARKS, w * w), config)
+    elif depth_m.shape == (intr.height, intr.width):
+        z = sample_depth(uv_px, depth_m, config)
+    else:
         raise ValueError(
-            f"depth_m must be the colour-aligned depth image (H, W) = ({intr.height}, {intr.width}) in "
-            f"metres, got shape {depth_m.shape}"
+            f"depth_m must be the colour-aligned depth image (H, W) = ({intr.height}, {intr.width}) or "
+            f"the landmark windows (21, {w}, {w}), in metres; got shape {depth_m.shape}"
         )
-    z = sample_depth(uv_px, depth_m, config)
     valid = np.isfinite(z)
     if config.mcp_fallback and valid[THUMB_MCP] != valid[INDEX_MCP]:
         missing, donor = (THUMB_MCP, INDEX_MCP) if valid[INDEX_MCP] else (INDEX_MCP, THUMB_MCP)

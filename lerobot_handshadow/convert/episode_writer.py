@@ -74,6 +74,7 @@ class EpisodeWriter:
         self._process.start()
         child_conn.close()
         self._error: str | None = None
+        self._created = False
         self._closed = False
 
     def stream(
@@ -117,6 +118,14 @@ class EpisodeWriter:
         if self._error is not None:
             raise ConversionError(f"writing the dataset failed: {self._error}")
 
+    def wait_created(self) -> None:
+        """Block until LeRobot has created the dataset folder (``DatasetSpec.root``), so that other
+        files may be written into it while the writer works on."""
+        while not self._created:
+            self.check()
+            if self._conn.poll(0.1):
+                self._receive()
+
     def close(self, failed: bool = False) -> None:
         """Wait for all work sent and finalise the dataset. With ``failed``, discard the open
         episode, finalise only to stop LeRobot's threads, and raise nothing of the writer's own."""
@@ -153,6 +162,7 @@ class EpisodeWriter:
         kind, *rest = self._conn.recv()
         if kind == "error" and self._error is None:
             self._error = rest[0]
+        self._created |= kind == "created"
         return kind
 
 
@@ -178,6 +188,8 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
             return  # an earlier step failed: nothing more is written
         try:
             step(*args)
+            if step == writer.create:
+                report("created")
         except Exception as err:
             failed.append(True)
             logger.debug("writer step %s failed", step.__name__, exc_info=True)

@@ -3,7 +3,7 @@
 Streaming: frames are decoded in one background thread and detected in another, while this
 thread selects, aligns and deprojects the previous frame; only per-frame landmark arrays are kept
 (≈ 1 kB/frame), so memory stays flat in recording length. Depth is aligned to the colour image
-only in the landmark windows the deprojection reads (``DepthAligner.align_windows``).
+only in the landmark windows the deprojection reads (``DepthAligner.align_window_stack``).
 
 With several detectors (e.g. one MediaPipe instance per CPU core) the timeline is cut into chunks
 of ``ObserveConfig.chunk_frames`` and chunk ``k`` is detected by detector ``k mod n``, in parallel;
@@ -167,7 +167,7 @@ def observe_hand(
         accepted = False
         if hand is not None:
             uv = hand.uv_px
-            depth_m = aligner.align_windows(frame.depth_raw, uv, deproject.window_px)
+            depth_m = aligner.align_window_stack(frame.depth_raw, uv, deproject.window_px)
             p_cam, ok, accepted = deproject_landmarks(uv, depth_m, intr, deproject)
         for key, value in zip(
             columns,

@@ -168,27 +168,28 @@ def convert_recordings(
                 f"all recordings of one dataset need the same colour resolution, got {sorted(sizes)}"
             )
         width, height = sizes.pop()
-        chain = load_chain(config.urdf or BUILTIN_URDF)
         with atomic_dataset_root(root, overwrite) as staging:
             spec = DatasetSpec(
                 repo_id, staging, int(fps), height, width, config.output, config.task, config.urdf
             )
-            writer = EpisodeWriter(spec, progress)
+            writer = EpisodeWriter(spec, progress)  # first: its imports take seconds, on the other core
             trajectories: list[Trajectory] = []
             try:
+                chain = load_chain(config.urdf or BUILTIN_URDF)
                 for recording in recordings:
                     trajectories.append(
                         _convert_episode(writer, recording, config, fps, chain, detector, progress)
                     )
+                reports = [
+                    quality.evaluate_episode(t, r.path.name, fps, chain)
+                    for t, r in zip(trajectories, recordings, strict=True)
+                ]
+                writer.wait_created()
+                _write_metadata(staging, recordings, trajectories, reports, config, fps)  # while it encodes
             except BaseException:
                 writer.close(failed=True)
                 raise
             writer.close()
-            reports = [
-                quality.evaluate_episode(t, r.path.name, fps, chain)
-                for t, r in zip(trajectories, recordings, strict=True)
-            ]
-            _write_metadata(staging, recordings, trajectories, reports, config, fps)
     finally:
         for recording in recordings:
             recording.close()
