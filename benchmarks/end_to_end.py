@@ -45,6 +45,7 @@ from lerobot_handshadow.convert.bag_reader import open_recording
 
 CONFIGS: dict[str, tuple[str, int]] = {
     "default (h264 ultrafast crf 26)": ("", 1),
+    "writer niceness 0": ("output: {writer_niceness: 0}\n", 1),
     "2 encoder threads": ("output: {encoder_threads: 2}\n", 1),
     "h264 veryfast crf 23": ("output: {preset: veryfast, crf: 23}\n", 1),
     "AV1 (LeRobot's codec, 1 thread)": ("output: {vcodec: libsvtav1, preset: null, crf: null}\n", 1),

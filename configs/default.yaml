@@ -135,6 +135,7 @@ output:
   sim_view: false
   units: degrees
   vcodec: h264
+  writer_niceness: 10
 selection:
   follow: right
   max_jump: 1.5

@@ -70,6 +70,9 @@ class OutputConfig:
     (libsvtav1, 0–13); ``None``: LeRobot's default (12 for libsvtav1, the codec's own otherwise)."""
     encoder_threads: int | None = 1
     """Threads of the video encoder; ``None`` lets the codec use all cores (and starve detection)."""
+    writer_niceness: int = 10
+    """Scheduling niceness (0–19) of the writer process's frame streaming and encoding: MediaPipe's
+    detection sets the pace, and the encoder, which is faster, takes the CPU time detection leaves."""
     encoder_queue_frames: int = 60
     """Frames LeRobot's streaming encoder may buffer. LeRobot drops a frame when this queue stays
     full for 0.1 s; the converter then fails rather than write a video that misses frames."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterator
@@ -250,6 +251,7 @@ class _DatasetWriter:
         self.dataset: Any = None
         self.written = np.zeros(0, dtype=np.int64)
         self.drops = _DropCounter()
+        self.niced = False
 
     def create(self) -> None:
         from lerobot.configs.video import RGBEncoderConfig
@@ -275,6 +277,9 @@ class _DatasetWriter:
         self, bag: Path, gate: FrameGate, fps: float, sim_q: tuple[np.ndarray, np.ndarray] | None
     ) -> None:
         spec, output = self.spec, self.spec.output
+        if not self.niced:  # this thread, and the encoder threads LeRobot starts from it
+            os.nice(output.writer_niceness)
+            self.niced = True
         placeholder = np.zeros(len(ACTION_NAMES), dtype=np.float32)
         sim = SimView(output, spec.urdf) if sim_q is not None else None
         written: list[int] = []
