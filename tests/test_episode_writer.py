@@ -42,3 +42,24 @@ def test_skipping_image_embedding_writes_the_same_table(tmp_path: Path) -> None:
     assert lerobot_writer.embed_images is original  # restored
     assert skipped.num_rows == 40
     assert skipped.equals(reference)
+
+
+def test_the_writer_can_see_lerobots_encoder_queues(tmp_path: Path) -> None:
+    """The writer waits on LeRobot's streaming-encoder queues instead of letting LeRobot drop frames;
+    this installed LeRobot must expose them where ``_wait_for_encoder_room`` looks."""
+    from lerobot_handshadow.convert.episode_writer import _wait_for_encoder_room
+
+    features = dataset_features(48, 64, OutputConfig())
+    dataset = LeRobotDataset.create("t/queues", fps=30, features=features, root=tmp_path / "ds",
+                                    robot_type=ROBOT_TYPE, streaming_encoding=True, encoder_queue_maxsize=4)
+    action = np.zeros(6, dtype=np.float32)
+    image = np.zeros((48, 64, 3), dtype=np.uint8)
+    for _ in range(12):
+        _wait_for_encoder_room(dataset)
+        dataset.add_frame({"action": action, "observation.state": action,
+                           "observation.images.egocentric": image, "task": "t"})
+    (frame_queue,) = dataset.writer._streaming_encoder._frame_queues.values()
+    assert frame_queue.maxsize == 4
+    dataset.save_episode()
+    dataset.finalize()
+    assert dataset.meta.total_frames == 12

@@ -74,8 +74,9 @@ class OutputConfig:
     """Scheduling niceness (0–19) of the writer process's frame streaming and encoding: MediaPipe's
     detection sets the pace, and the encoder, which is faster, takes the CPU time detection leaves."""
     encoder_queue_frames: int = 60
-    """Frames LeRobot's streaming encoder may buffer. LeRobot drops a frame when this queue stays
-    full for 0.1 s; the converter then fails rather than write a video that misses frames."""
+    """Frames LeRobot's streaming encoder may buffer; the writer waits while the queue is full (LeRobot
+    itself would drop the frame after 0.1 s, and the converter then fails rather than write a video
+    that misses frames)."""
 
     def encoder_options(self) -> dict[str, str | int]:
         """Keyword arguments of LeRobot's ``RGBEncoderConfig`` (GOP size and pixel format: LeRobot's)."""

@@ -18,6 +18,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -307,6 +308,7 @@ class _DatasetWriter:
                     payload = frame_dict(
                         placeholder, placeholder, frame.color_rgb, frame.depth_m, spec.task, output, sim_rgb
                     )
+                    _wait_for_encoder_room(self.dataset)
                     self.dataset.add_frame(payload)
                     written.append(k)
             finally:
@@ -342,6 +344,20 @@ class _DatasetWriter:
                 self.dataset.clear_episode_buffer()
         finally:
             self.dataset.finalize()
+
+
+def _wait_for_encoder_room(dataset: Any, poll_s: float = 0.002) -> None:
+    """Block while LeRobot's streaming encoder queues are full.
+
+    LeRobot's ``feed_frame`` drops a frame when its queue stays full for 0.1 s (it is made for live
+    cameras, which cannot wait); a converter can, so it waits here instead. This reads LeRobot 0.6's
+    private ``_streaming_encoder._frame_queues``; without them it does not wait, and the drop count
+    still fails the conversion rather than write a video that misses frames.
+    """
+    encoder = getattr(dataset.writer, "_streaming_encoder", None)
+    for frame_queue in getattr(encoder, "_frame_queues", {}).values():
+        while frame_queue.full():
+            time.sleep(poll_s)
 
 
 @contextlib.contextmanager
