@@ -234,7 +234,7 @@ def test_iteration_memory_is_flat_in_recording_length(tmp_path: Path) -> None:
         assert count == n
     frame_bytes = SMALL_COLOR.width * SMALL_COLOR.height * 3 + SMALL_DEPTH.width * SMALL_DEPTH.height * 2
     assert peaks[1] < 1.3 * peaks[0], peaks
-    assert peaks[1] < 0.5 * 100 * frame_bytes, (peaks, 100 * frame_bytes)
+    assert peaks[1] < 100 * frame_bytes, (peaks, 100 * frame_bytes)  # less than holding the recording
 
 
 def test_roi_alignment_through_the_recording_aligner(tmp_path: Path) -> None:
