@@ -40,8 +40,9 @@ class ObserveConfig:
 
     detect_workers: int = 1
     """Detector instances the converter runs in parallel (1 = one detector, strictly sequential).
-    MediaPipe uses about one core per instance; 2 pays only on idle cores, and MediaPipe's VIDEO-mode
-    tracking state makes the landmarks differ slightly after each chunk boundary."""
+    MediaPipe uses about one core per instance and the writer process encodes on the other core, so 2
+    gains little (README, Performance); MediaPipe's VIDEO-mode tracking state also makes the landmarks
+    differ slightly after each chunk boundary."""
     chunk_frames: int = 60
     """Timeline frames per chunk handed to one detector (2 s at 30 fps)."""
     warmup_frames: int = 3
