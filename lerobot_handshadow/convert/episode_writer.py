@@ -190,8 +190,6 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
             return  # an earlier step failed: nothing more is written
         try:
             step(*args)
-            if step == writer.create:
-                report("created")
         except Exception as err:
             failed.append(True)
             logger.debug("writer step %s failed", step.__name__, exc_info=True)
@@ -199,6 +197,7 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
             report("error", str(err) if own else f"{type(err).__name__}: {err}")
 
     work.submit(run, writer.create)
+    work.submit(run, report, "created")
     gate: FrameGate | None = None
     try:
         while True:
@@ -252,7 +251,6 @@ class _DatasetWriter:
         self.dataset: Any = None
         self.written = np.zeros(0, dtype=np.int64)
         self.drops = _DropCounter()
-        self.niced = False
 
     def create(self) -> None:
         from lerobot.configs.video import RGBEncoderConfig
@@ -273,14 +271,14 @@ class _DatasetWriter:
             encoder_queue_maxsize=output.encoder_queue_frames,
             encoder_threads=output.encoder_threads,
         )
+        # Imports done: from now on this thread, and the encoder threads LeRobot starts from it,
+        # yield the CPU to detection.
+        os.nice(output.writer_niceness)
 
     def stream(
         self, bag: Path, gate: FrameGate, fps: float, sim_q: tuple[np.ndarray, np.ndarray] | None
     ) -> None:
         spec, output = self.spec, self.spec.output
-        if not self.niced:  # this thread, and the encoder threads LeRobot starts from it
-            os.nice(output.writer_niceness)
-            self.niced = True
         placeholder = np.zeros(len(ACTION_NAMES), dtype=np.float32)
         sim = SimView(output, spec.urdf) if sim_q is not None else None
         written: list[int] = []
