@@ -118,6 +118,8 @@ output:
   depth_video: false
   encoder_queue_frames: 60
   encoder_threads: 1
+  gop: 2
+  pix_fmt: yuv420p
   preset: ultrafast
   sim_camera:
     distance_m: 0.7

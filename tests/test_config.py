@@ -39,3 +39,6 @@ def test_bad_config_is_a_clear_error(tmp_path: Path) -> None:
         load_config(bad)
     with pytest.raises(FileNotFoundError, match=r"missing\.yaml"):
         load_config(tmp_path / "missing.yaml")
+    bad.write_text("output: {vcodec: mjpeg}\n")
+    with pytest.raises(ValueError, match=r"bad\.yaml: output\.vcodec 'mjpeg' is not supported: use one"):
+        load_config(bad)

@@ -255,13 +255,13 @@ def test_interrupted_conversion_leaves_the_old_dataset(converted_dataset, tmp_pa
 def test_a_failing_writer_stops_the_conversion_and_leaves_nothing(
     converted_dataset, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    config = tmp_path / "bad_codec.yaml"
-    config.write_text("output: {vcodec: no_such_codec}\n")
+    config = tmp_path / "bad_preset.yaml"
+    config.write_text("output: {preset: no_such_preset}\n")  # x264 refuses it when it opens
     args = ["--bag", str(converted_dataset.bag), "--repo-id", "t/x", "--root", str(tmp_path / "out" / "ds"),
             "--landmarks", str(converted_dataset.landmarks), "--config", str(config), "--no-progress"]
     assert main(args) == 1
     errors = " ".join(r.getMessage() for r in caplog.records if r.levelname == "ERROR")
-    assert "writing the dataset failed" in errors and "no_such_codec" in errors, errors
+    assert "writing the dataset failed" in errors and "no_such_preset" in errors, errors
     assert not (tmp_path / "out").exists() and _leftovers(tmp_path) == []
 
 

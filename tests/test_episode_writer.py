@@ -1,4 +1,5 @@
-"""EpisodeWriter helpers against the real LeRobot: skipping the no-op image embedding changes nothing."""
+"""EpisodeWriter against the real LeRobot: skipping the no-op image embedding and handing LeRobot a
+finished video change nothing in the dataset."""
 
 from __future__ import annotations
 
@@ -6,11 +7,19 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+from lerobot.configs.video import RGBEncoderConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_handshadow.convert.config import OutputConfig
 from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, dataset_features
 from lerobot_handshadow.convert.episode_writer import without_image_embedding
+from lerobot_handshadow.convert.video_encoder import (
+    EncodedEpisode,
+    FrameStats,
+    VideoEncoder,
+    rgb_codec,
+    rgb_frame,
+)
 
 
 def _episode_table(root: Path, skip_embedding: bool) -> object:
@@ -44,22 +53,52 @@ def test_skipping_image_embedding_writes_the_same_table(tmp_path: Path) -> None:
     assert skipped.equals(reference)
 
 
-def test_the_writer_can_see_lerobots_encoder_queues(tmp_path: Path) -> None:
-    """The writer waits on LeRobot's streaming-encoder queues instead of letting LeRobot drop frames;
-    this installed LeRobot must expose them where ``_wait_for_encoder_room`` looks."""
-    from lerobot_handshadow.convert.episode_writer import _wait_for_encoder_room
-
-    features = dataset_features(48, 64, OutputConfig())
-    dataset = LeRobotDataset.create("t/queues", fps=30, features=features, root=tmp_path / "ds",
-                                    robot_type=ROBOT_TYPE, streaming_encoding=True, encoder_queue_maxsize=4)
-    action = np.zeros(6, dtype=np.float32)
-    image = np.zeros((48, 64, 3), dtype=np.uint8)
-    for _ in range(12):
-        _wait_for_encoder_room(dataset)
-        dataset.add_frame({"action": action, "observation.state": action,
-                           "observation.images.egocentric": image, "task": "t"})
-    (frame_queue,) = dataset.writer._streaming_encoder._frame_queues.values()
-    assert frame_queue.maxsize == 4
-    dataset.save_episode()
+def _dataset(root: Path, frames: list[np.ndarray], actions: np.ndarray, ours: bool) -> LeRobotDataset:
+    """One episode written by LeRobot's own streaming encoder, or with our finished video."""
+    output = OutputConfig()
+    h, w = frames[0].shape[:2]
+    dataset = LeRobotDataset.create(
+        "t/videos", fps=30, features=dataset_features(h, w, output), root=root, robot_type=ROBOT_TYPE,
+        use_videos=True, video_backend="pyav", rgb_encoder=RGBEncoderConfig(**output.encoder_options()),
+        streaming_encoding=True, encoder_queue_maxsize=len(frames) + 1,
+        encoder_threads=output.encoder_threads,
+    )
+    key = f"observation.images.{output.camera_key}"
+    images = dict.fromkeys([key], np.broadcast_to(np.zeros(1, np.uint8), frames[0].shape))
+    if ours:
+        encoder = VideoEncoder(key, root.parent / f"{root.name}.mp4" / "video.mp4", 30,
+                               lambda: (rgb_codec(output), rgb_frame), FrameStats(3, 256), queue_frames=4)
+        encoder.path.parent.mkdir()
+        for frame in frames:
+            encoder.put(frame)
+        dataset.writer._streaming_encoder = EncodedEpisode({key: encoder.finish()}, len(frames))
+    for t, action in enumerate(actions):
+        image = images if ours else {key: frames[t]}
+        dataset.add_frame({"action": action, "observation.state": -action, "task": "t", **image})
+    with without_image_embedding(dataset):
+        dataset.save_episode()
     dataset.finalize()
-    assert dataset.meta.total_frames == 12
+    return dataset
+
+
+def test_a_finished_video_makes_the_dataset_lerobots_encoder_makes(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    frames = [rng.integers(0, 256, size=(240, 320, 3), dtype=np.uint8) for _ in range(20)]
+    actions = rng.normal(size=(20, 6)).astype(np.float32)
+    theirs = _dataset(tmp_path / "lerobot", frames, actions, ours=False)
+    ours = _dataset(tmp_path / "ours", frames, actions, ours=True)
+    assert not (tmp_path / "ours.mp4").exists()  # LeRobot moved the file and removed its folder
+    for name in ("data", "videos"):
+        assert sorted(p.relative_to(ours.root) for p in (ours.root / name).rglob("*.*")) == sorted(
+            p.relative_to(theirs.root) for p in (theirs.root / name).rglob("*.*")
+        )
+    (table,) = (pq.read_table(p) for p in (ours.root / "data").rglob("*.parquet"))
+    (reference,) = (pq.read_table(p) for p in (theirs.root / "data").rglob("*.parquet"))
+    assert table.equals(reference)
+    assert ours.meta.info == theirs.meta.info
+    key = "observation.images.egocentric"
+    for stat, value in ours.meta.stats[key].items():
+        tolerance = 1 / 255 if stat.startswith("q") else 1e-4  # LeRobot interpolates quantile bins
+        np.testing.assert_allclose(value, theirs.meta.stats[key][stat], atol=tolerance, err_msg=stat)
+    for t in (0, 7, 19):
+        np.testing.assert_array_equal(ours[t][key].numpy(), theirs[t][key].numpy())

@@ -42,6 +42,10 @@ class GapPolicyConfig:
     # Longer interior gaps always hold the last action (the arm waits; nothing is invented).
 
 
+VIDEO_CODECS = ("h264", "hevc", "libsvtav1")
+"""Software video encoders the converter configures as LeRobot does (``video_encoder.rgb_codec``)."""
+
+
 @dataclass
 class OutputConfig:
     """What the LeRobotDataset contains besides ``action`` / ``observation.state``."""
@@ -58,29 +62,43 @@ class OutputConfig:
     sim_camera: SimCameraConfig = field(default_factory=SimCameraConfig)
     """Size and viewpoint of the simulated view."""
     vcodec: str = "h264"
-    """Video codec of LeRobot's encoder: ``h264`` (default), ``libsvtav1`` (lerobot-record's AV1),
-    ``hevc``, ... The converter encodes on one core while MediaPipe detects on the other. On this
-    project's benchmark x264 ``ultrafast`` at crf 26 costs 8.8 ms/frame for the PSNR of LeRobot's AV1
-    (39.4 vs 40.1 dB) at 1.5× its bitrate; SVT-AV1 on one thread costs 25 ms/frame and cannot keep
-    pace with detection (README, Performance)."""
+    """Video codec: ``h264`` (default), ``libsvtav1`` (lerobot-record's AV1) or ``hevc``, the software
+    encoders LeRobot configures. The converter encodes on one core while MediaPipe detects on the
+    other. On this project's benchmark x264 ``ultrafast`` at crf 26 costs 8.8 ms/frame for the PSNR
+    of LeRobot's AV1 (39.4 vs 40.1 dB) at 1.5× its bitrate; SVT-AV1 on one thread costs 25 ms/frame
+    and cannot keep pace with detection (README, Performance)."""
     crf: int | None = 26
     """Codec quality (lower = better, bigger files); ``None``: LeRobot's default (30)."""
     preset: str | None = "ultrafast"
     """Codec speed preset, e.g. ``"veryfast"`` (h264: 0.66× the bitrate, 1.6× the CPU) or ``"12"``
     (libsvtav1, 0–13); ``None``: LeRobot's default (12 for libsvtav1, the codec's own otherwise)."""
+    gop: int = 2
+    """Frames between keyframes (LeRobot's default: training decodes random frames)."""
+    pix_fmt: str = "yuv420p"
+    """Pixel format of the colour videos (LeRobot's default)."""
     encoder_threads: int | None = 1
     """Threads of the video encoder; ``None`` lets the codec use all cores (and starve detection)."""
     writer_niceness: int = 10
-    """Scheduling niceness (0–19) of the writer process's frame streaming and encoding: MediaPipe's
-    detection sets the pace, and the encoder, which is faster, takes the CPU time detection leaves."""
+    """Scheduling niceness (0–19) of the writer process (decoding, encoding, LeRobot's writing):
+    MediaPipe's detection sets the pace, and the writer takes the CPU time detection leaves."""
     encoder_queue_frames: int = 60
-    """Frames LeRobot's streaming encoder may buffer; the writer waits while the queue is full (LeRobot
-    itself would drop the frame after 0.1 s, and the converter then fails rather than write a video
-    that misses frames)."""
+    """Frames each video encoder may buffer; the writer waits while the queue is full (no frame is
+    ever dropped)."""
+
+    def __post_init__(self) -> None:
+        if self.vcodec not in VIDEO_CODECS:
+            raise ValueError(
+                f"output.vcodec {self.vcodec!r} is not supported: use one of {', '.join(VIDEO_CODECS)}"
+            )
+        if self.vcodec == "libsvtav1" and self.preset is not None and not self.preset.isdigit():
+            raise ValueError(
+                f"output.preset {self.preset!r} is not a libsvtav1 preset: use 0-13 "
+                "(or null for LeRobot's 12)"
+            )
 
     def encoder_options(self) -> dict[str, str | int]:
-        """Keyword arguments of LeRobot's ``RGBEncoderConfig`` (GOP size and pixel format: LeRobot's)."""
-        options: dict[str, str | int] = {"vcodec": self.vcodec}
+        """Keyword arguments of LeRobot's ``RGBEncoderConfig`` for these fields."""
+        options: dict[str, str | int] = {"vcodec": self.vcodec, "g": self.gop, "pix_fmt": self.pix_fmt}
         if self.crf is not None:
             options["crf"] = self.crf
         if self.preset is not None:
@@ -122,7 +140,12 @@ def load_config(path: str | Path | None) -> ConvertConfig:
     if not path.is_file():
         raise FileNotFoundError(f"config file {path} does not exist")
     with path.open() as stream:
-        return draccus.load(ConvertConfig, stream)
+        try:
+            return draccus.load(ConvertConfig, stream)
+        except draccus.utils.ParsingError as err:
+            if isinstance(err.__cause__, ValueError):  # a field's own check: its message says what to do
+                raise ValueError(f"{path}: {err.__cause__}") from None
+            raise
 
 
 def dump_config(config: ConvertConfig) -> str:

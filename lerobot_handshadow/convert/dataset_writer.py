@@ -6,6 +6,7 @@ import contextlib
 import logging
 import os
 import shutil
+import tempfile
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -103,33 +104,34 @@ def atomic_dataset_root(root: Path, overwrite: bool) -> Iterator[Path]:
         raise
 
 
-def frame_dict(
-    action: np.ndarray,
-    state: np.ndarray,
-    color_rgb: np.ndarray,
-    depth_m: np.ndarray | None,
-    task: str,
-    output: OutputConfig,
-    sim_rgb: np.ndarray | None = None,
-) -> dict:
-    """One ``add_frame`` payload. Depth is stored in millimetres (uint16), LeRobot's depth unit."""
-    frame = {
-        "action": action.astype(np.float32),
-        "observation.state": state.astype(np.float32),
-        f"observation.images.{output.camera_key}": color_rgb,
-        "task": task,
-    }
+@contextlib.contextmanager
+def scratch_folder(staging: Path) -> Iterator[Path]:
+    """A fresh folder beside ``staging`` (same file system: finished videos are moved, not copied),
+    removed on exit."""
+    scratch = Path(tempfile.mkdtemp(prefix=f"{staging.name}.videos-", dir=staging.parent))
+    try:
+        yield scratch
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def camera_images(
+    color_rgb: np.ndarray, depth_m: np.ndarray | None, output: OutputConfig, sim_rgb: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
+    """One frame's video images by feature key. Depth is stored in millimetres (uint16, (H, W, 1)),
+    LeRobot's depth unit."""
+    images = {f"observation.images.{output.camera_key}": color_rgb}
     if output.depth_video:
         if depth_m is None:
             raise ValueError("depth video requested but the frame carries no aligned depth")
-        frame[f"observation.images.{output.camera_key}_depth"] = np.round(
+        images[f"observation.images.{output.camera_key}_depth"] = np.round(
             np.clip(depth_m, 0.0, 65.535) * 1000.0
         ).astype(np.uint16)[..., None]
     if output.sim_view:
         if sim_rgb is None:
             raise ValueError("a simulated view was requested but none was rendered")
-        frame[f"observation.images.{SIM_VIEW_KEY}"] = sim_rgb
-    return frame
+        images[f"observation.images.{SIM_VIEW_KEY}"] = sim_rgb
+    return images
 
 
 class SimView:

@@ -1,13 +1,13 @@
 """The LeRobotDataset under construction, written by a child process while pass 1 runs.
 
-Pass 1 (MediaPipe, numpy) and LeRobot's writing (its imports, ``add_frame``, its encoder thread's
-PIL and numpy work) both need the GIL: as threads of one process they shared ≈ 1.1 cores. The
-writer process imports LeRobot (≈ 5 s, while detection starts), decodes each recording again
-itself and streams the frames that will be in the episode into LeRobot's video encoder on the
-other core. Which frames those are, a :class:`FrameGate` in the child decides from pass 1's
-accepted frames (one small message per accepted frame). Frames are added with a placeholder
-action; :meth:`EpisodeWriter.save` sends the actions, which the child puts into the episode buffer
-before LeRobot writes it. All LeRobot calls run in one thread of the child, in the order sent.
+Pass 1 (MediaPipe, numpy) and LeRobot's writing both need the GIL: as threads of one process they
+shared ≈ 1.1 cores. The writer process decodes each recording again itself and encodes the frames
+that will be in the episode (:mod:`video_encoder`, from the first frame on) on the other core, while
+it imports LeRobot (5–7 s) on the side. Which frames those are, a :class:`FrameGate` in the child
+decides from pass 1's accepted frames (one small message per accepted frame).
+:meth:`EpisodeWriter.save` sends the actions; the child then adds the episode's rows to LeRobot and
+hands it the finished videos (:class:`EncodedEpisode`). LeRobot calls run in one thread of the
+child, episode videos in another, each in the order sent.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ import multiprocessing
 import os
 import signal
 import threading
-import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -31,15 +31,22 @@ from tqdm import tqdm
 
 from lerobot_handshadow.convert.bag_reader import open_recording
 from lerobot_handshadow.convert.config import OutputConfig
-from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, SimView, dataset_features, frame_dict
+from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, SimView, camera_images, dataset_features
 from lerobot_handshadow.convert.errors import ConversionError
 from lerobot_handshadow.convert.frame_gate import Fate, FrameGate
-from lerobot_handshadow.robot.so101 import ACTION_NAMES
+from lerobot_handshadow.convert.video_encoder import (
+    EncodedEpisode,
+    FrameConverter,
+    FrameStats,
+    VideoCodec,
+    VideoEncoder,
+    lerobot_depth_codec,
+    rgb_codec,
+    rgb_frame,
+)
 
 logger = logging.getLogger(__name__)
 
-ENCODER_LOGGER = "lerobot.datasets.video_utils"
-"""LeRobot's streaming encoder warns on this logger when its queue is full and it drops a frame."""
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
@@ -50,6 +57,8 @@ class DatasetSpec:
     repo_id: str
     root: Path
     """Folder LeRobot creates and writes (the converter's staging folder)."""
+    scratch: Path
+    """Existing folder on the same file system for the videos being encoded (the caller removes it)."""
     fps: int
     height: int
     width: int
@@ -58,6 +67,17 @@ class DatasetSpec:
     task: str
     urdf: str | None = None
     """SO-101 URDF of the optional simulated view."""
+
+
+@dataclass
+class EpisodeVideos:
+    """One episode's finished videos: which timeline frames they hold, and per video key its file,
+    statistics and an image of the key's shape and dtype (what LeRobot's ``add_frame`` validates)."""
+
+    written: np.ndarray
+    """(N,) timeline frame indices, in order."""
+    videos: dict[str, tuple[Path, dict[str, np.ndarray] | None]]
+    templates: dict[str, np.ndarray]
 
 
 class EpisodeWriter:
@@ -172,33 +192,38 @@ class EpisodeWriter:
 
 
 def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: int) -> None:
-    """Entry point of the writer process: dataset work in one thread, messages in this one."""
+    """Entry point of the writer process: LeRobot in one thread, videos in another, messages here."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it then closes us
     logging.basicConfig(level=log_level, format=LOG_FORMAT, datefmt="%H:%M:%S")
+    os.nice(spec.output.writer_niceness)  # detection sets the pace
     send_lock = threading.Lock()
 
     def report(*message: Any) -> None:
         with send_lock:
             conn.send(message)
 
-    writer = _DatasetWriter(spec, progress)
+    writer = _DatasetWriter(spec)
     work = ThreadPoolExecutor(1, thread_name_prefix="handshadow-dataset")
+    streams = ThreadPoolExecutor(1, thread_name_prefix="handshadow-video")
     failed: list[bool] = []
 
-    def run(step: Callable[..., None], *args: Any) -> None:
+    def run(step: Callable[..., Any], *args: Any) -> Any:
         if failed:
-            return  # an earlier step failed: nothing more is written
+            return None  # an earlier step failed: nothing more is written
         try:
-            step(*args)
+            return step(*args)
         except Exception as err:
             failed.append(True)
-            logger.debug("writer step %s failed", step.__name__, exc_info=True)
+            logger.debug("writer step %s failed", getattr(step, "__name__", step), exc_info=True)
             own = isinstance(err, ConversionError)
             report("error", str(err) if own else f"{type(err).__name__}: {err}")
+            return None
 
     work.submit(run, writer.create)
     work.submit(run, report, "created")
     gate: FrameGate | None = None
+    episode: Future[EpisodeVideos | None] | None = None
+    episodes = 0
     try:
         while True:
             try:
@@ -214,50 +239,113 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
             elif kind == "stream":
                 bag, fps, trim_ends, keep, sim_q = args
                 gate = FrameGate(trim_ends) if keep is None else FrameGate.decided(keep)
-                work.submit(run, writer.stream, bag, gate, fps, sim_q)
-            elif kind == "save":
-                work.submit(run, writer.save, *args)
+                folder = spec.scratch / f"episode_{episodes:06d}"
+                episodes += 1
+                stream = partial(_stream_videos, spec, bag, gate, fps, sim_q, folder, progress)
+                episode = streams.submit(run, stream)
+            elif kind == "save" and episode is not None:
+                work.submit(run, writer.save, episode, *args)
             elif kind == "close":
                 (close_failed,) = args
                 if close_failed and gate is not None:
                     gate.abort()
+                streams.shutdown(wait=True)
                 work.submit(writer.finalize, close_failed or bool(failed)).result()
                 break
     finally:
+        streams.shutdown(wait=True)
         work.shutdown(wait=True)
         with contextlib.suppress(OSError):
             report("closed")
         conn.close()
 
 
-class _DropCounter(logging.Handler):
-    """Counts LeRobot's "dropped frame" warnings: a dropped frame would desynchronise video and table."""
+def _stream_videos(
+    spec: DatasetSpec,
+    bag: Path,
+    gate: FrameGate,
+    fps: float,
+    sim_q: tuple[np.ndarray, np.ndarray] | None,
+    folder: Path,
+    progress: bool,
+) -> EpisodeVideos | None:
+    """Decode ``bag`` and encode the frames ``gate`` keeps into one video per camera in ``folder``
+    (``None`` if the gate was aborted: nothing is kept)."""
+    output = spec.output
+    sim = SimView(output, spec.urdf) if sim_q is not None else None
+    encoders: dict[str, VideoEncoder] = {}
+    templates: dict[str, np.ndarray] = {}
+    written: list[int] = []
+    done = False
+    with open_recording(bag) as recording:
+        frames = recording.iter_frames(fps=fps, with_depth=output.depth_video, align=output.depth_video)
+        bar = tqdm(
+            total=int(recording.duration_s * fps) + 1,
+            desc=f"write {bag.name}",
+            unit="frame",
+            position=1,
+            disable=not progress,
+        )
+        try:
+            for frame in frames:
+                fate = gate.wait(frame.index)
+                if fate is Fate.END:
+                    break
+                bar.update()
+                if fate is Fate.SKIP:
+                    continue
+                k = frame.index
+                sim_rgb = sim.render(sim_q[0][k], float(sim_q[1][k])) if sim and sim_q else None
+                for key, image in camera_images(frame.color_rgb, frame.depth_m, output, sim_rgb).items():
+                    if key not in encoders:
+                        encoders[key] = _encoder(key, image, folder, spec)
+                        templates[key] = np.broadcast_to(np.zeros(1, image.dtype), image.shape)
+                    encoders[key].put(image)
+                written.append(k)
+            if not gate.aborted:
+                videos = {key: encoder.finish() for key, encoder in encoders.items()}
+                done = True
+        finally:
+            frames.close()
+            bar.close()
+            if sim is not None:
+                sim.close()
+            if not done:
+                for encoder in encoders.values():
+                    encoder.cancel()
+    if not done:
+        return None
+    return EpisodeVideos(np.asarray(written, dtype=np.int64), videos, templates)
 
-    def __init__(self) -> None:
-        super().__init__(logging.WARNING)
-        self.count = 0
 
-    def emit(self, record: logging.LogRecord) -> None:
-        if "dropped" in record.getMessage():
-            self.count += 1
+def _encoder(key: str, image: np.ndarray, folder: Path, spec: DatasetSpec) -> VideoEncoder:
+    """The encoder of video feature ``key``, whose first frame is ``image``."""
+    path = folder / key / "video.mp4"  # LeRobot moves the file, then removes its folder
+    path.parent.mkdir(parents=True)
+    output = spec.output
+    depth = image.dtype == np.uint16  # camera_images: depth in mm, colour as uint8
+    codec = partial(lerobot_depth_codec, output.encoder_threads) if depth else partial(_rgb_codec, output)
+    levels = 1 << (8 * image.dtype.itemsize)
+    stats = FrameStats(channels=image.shape[2], levels=levels)
+    return VideoEncoder(key, path, spec.fps, codec, stats, output.encoder_queue_frames)
+
+
+def _rgb_codec(output: OutputConfig) -> tuple[VideoCodec, FrameConverter]:
+    return rgb_codec(output), rgb_frame
 
 
 class _DatasetWriter:
-    """The child's LeRobotDataset and the episode being streamed into it."""
+    """The child's LeRobotDataset; episodes are added with their finished videos."""
 
-    def __init__(self, spec: DatasetSpec, progress: bool) -> None:
+    def __init__(self, spec: DatasetSpec) -> None:
         self.spec = spec
-        self.progress = progress
         self.dataset: Any = None
-        self.written = np.zeros(0, dtype=np.int64)
-        self.drops = _DropCounter()
 
     def create(self) -> None:
         from lerobot.configs.video import RGBEncoderConfig
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         spec, output = self.spec, self.spec.output
-        logging.getLogger(ENCODER_LOGGER).addHandler(self.drops)
         self.dataset = LeRobotDataset.create(
             spec.repo_id,
             fps=spec.fps,
@@ -267,70 +355,30 @@ class _DatasetWriter:
             use_videos=True,
             video_backend="pyav",  # decoding backend; skips LeRobot's noisy torchcodec probe
             rgb_encoder=RGBEncoderConfig(**output.encoder_options()),
-            streaming_encoding=True,
-            encoder_queue_maxsize=output.encoder_queue_frames,
+            streaming_encoding=True,  # save_episode takes finished videos (EncodedEpisode)
             encoder_threads=output.encoder_threads,
         )
-        # Imports done: from now on this thread, and the encoder threads LeRobot starts from it,
-        # yield the CPU to detection.
-        os.nice(output.writer_niceness)
 
-    def stream(
-        self, bag: Path, gate: FrameGate, fps: float, sim_q: tuple[np.ndarray, np.ndarray] | None
-    ) -> None:
-        spec, output = self.spec, self.spec.output
-        placeholder = np.zeros(len(ACTION_NAMES), dtype=np.float32)
-        sim = SimView(output, spec.urdf) if sim_q is not None else None
-        written: list[int] = []
-        with open_recording(bag) as recording:
-            frames = recording.iter_frames(fps=fps, with_depth=output.depth_video, align=output.depth_video)
-            bar = tqdm(
-                total=int(recording.duration_s * fps) + 1,
-                desc=f"write {bag.name}",
-                unit="frame",
-                position=1,
-                disable=not self.progress,
-            )
-            try:
-                for frame in frames:
-                    fate = gate.wait(frame.index)
-                    if fate is Fate.END:
-                        break
-                    bar.update()
-                    if fate is Fate.SKIP:
-                        continue
-                    k = frame.index
-                    sim_rgb = None
-                    if sim is not None and sim_q is not None:
-                        sim_rgb = sim.render(sim_q[0][k], float(sim_q[1][k]))
-                    payload = frame_dict(
-                        placeholder, placeholder, frame.color_rgb, frame.depth_m, spec.task, output, sim_rgb
-                    )
-                    _wait_for_encoder_room(self.dataset)
-                    self.dataset.add_frame(payload)
-                    written.append(k)
-            finally:
-                frames.close()
-                bar.close()
-                if sim is not None:
-                    sim.close()
-        self.written = np.asarray(written, dtype=np.int64)
-
-    def save(self, action: np.ndarray, kept: np.ndarray) -> None:
-        if not np.array_equal(self.written, kept):
+    def save(self, episode: Future[EpisodeVideos | None], action: np.ndarray, kept: np.ndarray) -> None:
+        videos = episode.result()
+        if videos is None:
+            return  # streaming failed and said why
+        if not np.array_equal(videos.written, kept):
             raise ConversionError(
-                f"the video got timeline frames {_span(self.written)} but the episode is frames {_span(kept)}"
+                f"the video got timeline frames {_span(videos.written)} but the episode is frames "
+                f"{_span(kept)}"
             )
-        if self.drops.count:
+        writer = self.dataset.writer
+        if not hasattr(writer, "_streaming_encoder"):
             raise ConversionError(
-                f"LeRobot's video encoder could not keep up and dropped {self.drops.count} frame(s), so "
-                "the video would not match the actions; convert again on a less loaded machine, or raise "
-                "output.encoder_queue_frames"
+                "this LeRobot version takes no finished videos (no writer._streaming_encoder)"
             )
+        writer._streaming_encoder = EncodedEpisode(videos.videos, len(kept))
         state = np.vstack([action[:1], action[:-1]])  # the follower's position when the action was sent
-        buffer = self.dataset.writer.episode_buffer
-        buffer["action"] = list(action)
-        buffer["observation.state"] = list(state)
+        for action_t, state_t in zip(action, state, strict=True):
+            self.dataset.add_frame(
+                {"action": action_t, "observation.state": state_t, "task": self.spec.task, **videos.templates}
+            )
         with without_image_embedding(self.dataset):
             self.dataset.save_episode()
 
@@ -342,20 +390,6 @@ class _DatasetWriter:
                 self.dataset.clear_episode_buffer()
         finally:
             self.dataset.finalize()
-
-
-def _wait_for_encoder_room(dataset: Any, poll_s: float = 0.002) -> None:
-    """Block while LeRobot's streaming encoder queues are full.
-
-    LeRobot's ``feed_frame`` drops a frame when its queue stays full for 0.1 s (it is made for live
-    cameras, which cannot wait); a converter can, so it waits here instead. This reads LeRobot 0.6's
-    private ``_streaming_encoder._frame_queues``; without them it does not wait, and the drop count
-    still fails the conversion rather than write a video that misses frames.
-    """
-    encoder = getattr(dataset.writer, "_streaming_encoder", None)
-    for frame_queue in getattr(encoder, "_frame_queues", {}).values():
-        while frame_queue.full():
-            time.sleep(poll_s)
 
 
 @contextlib.contextmanager

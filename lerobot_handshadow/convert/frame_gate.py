@@ -85,6 +85,12 @@ class FrameGate:
             self._aborted = True
             self._cond.notify_all()
 
+    @property
+    def aborted(self) -> bool:
+        """:meth:`abort` was called."""
+        with self._cond:
+            return self._aborted
+
     def wait(self, index: int) -> Fate:
         """The fate of timeline frame ``index``, blocking until it is known."""
         with self._cond:

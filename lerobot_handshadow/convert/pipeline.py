@@ -1,8 +1,8 @@
 """Recordings → one LeRobotDataset, one episode per recording, written atomically.
 
 Per recording, pass 1 detects and deprojects the hand (``observe``) in this process while the
-:class:`EpisodeWriter` process decodes the same recording again and streams the frames that will
-be in the episode (``frame_gate``) into LeRobot's video encoder. The offline retargeting
+:class:`EpisodeWriter` process decodes the same recording again and encodes the frames that will
+be in the episode (``frame_gate``). The offline retargeting
 (``retarget``; zero-lag smoothing needs the whole track) then gives the actions, and the writer
 saves the episode with them while pass 1 of the next recording starts.
 """
@@ -19,7 +19,12 @@ import numpy as np
 from lerobot_handshadow.convert import quality
 from lerobot_handshadow.convert.bag_reader import RealSenseRecording, open_recording
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config
-from lerobot_handshadow.convert.dataset_writer import HANDSHADOW_META, atomic_dataset_root, check_root
+from lerobot_handshadow.convert.dataset_writer import (
+    HANDSHADOW_META,
+    atomic_dataset_root,
+    check_root,
+    scratch_folder,
+)
 from lerobot_handshadow.convert.episode_writer import DatasetSpec, EpisodeWriter
 from lerobot_handshadow.convert.errors import ConversionError
 from lerobot_handshadow.convert.extrinsics import camera_to_base
@@ -168,9 +173,9 @@ def convert_recordings(
                 f"all recordings of one dataset need the same colour resolution, got {sorted(sizes)}"
             )
         width, height = sizes.pop()
-        with atomic_dataset_root(root, overwrite) as staging:
+        with atomic_dataset_root(root, overwrite) as staging, scratch_folder(staging) as scratch:
             spec = DatasetSpec(
-                repo_id, staging, int(fps), height, width, config.output, config.task, config.urdf
+                repo_id, staging, scratch, int(fps), height, width, config.output, config.task, config.urdf
             )
             writer = EpisodeWriter(spec, progress)  # first: its imports take seconds, on the other core
             trajectories: list[Trajectory] = []
