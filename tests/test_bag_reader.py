@@ -19,13 +19,16 @@ from bag_helpers import (
     frame_index,
     write_recording,
 )
-from rosbags.rosbag1 import Reader
+from rosbags.rosbag1 import Reader, Writer
+from rosbags.rosbag1.reader import decompressors
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from lerobot_handshadow.convert.align import DepthAligner
-from lerobot_handshadow.convert.bag_reader import open_recording
+from lerobot_handshadow.convert.bag_chunks import IndexedMessageReader, MessageReaderConfig
+from lerobot_handshadow.convert.bag_reader import RecordingError, open_recording
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
-from lerobot_handshadow.types import Intrinsics, RigidTransform
+from lerobot_handshadow.convert.timeline import ConstantRateTimeline
+from lerobot_handshadow.types import Intrinsics, RGBDFrame, RigidTransform
 
 # ---------------------------------------------------------------------------- the real SDK bag
 
@@ -219,12 +222,15 @@ def test_frames_on_the_timeline_with_and_without_depth(tmp_path: Path) -> None:
     assert [frame_index(f.color_rgb) for f in half_rate] == [0, 2, 4, 6, 8, 10, 12]
 
 
-def test_iteration_memory_is_flat_in_recording_length(tmp_path: Path) -> None:
-    """tracemalloc peak while iterating a recording and one 4x as long is about the same."""
+@pytest.mark.parametrize("compression", ["none", "lz4"])
+def test_iteration_memory_is_flat_in_recording_length(compression: str, tmp_path: Path) -> None:
+    """tracemalloc peak while iterating a recording and one 4x as long is about the same
+    (uncompressed: one buffer per message; lz4: plus the cache of decompressed chunks)."""
     peaks = []
     for n in (25, 100):
         times = np.arange(n) / 30
-        path = write_recording(tmp_path / f"r{n}.bag", times, times)
+        src = write_recording(tmp_path / f"src{n}.bag", times, times)
+        path = _recompressed(src, tmp_path / f"r{n}.bag", compression)
         with open_recording(path) as rec:
             rec.aligner  # noqa: B018 - built before measuring: its ray tables do not depend on length
             tracemalloc.start()
@@ -270,3 +276,204 @@ def test_writer_streams_and_validates(tmp_path: Path) -> None:
             1e-3,
             color_encoding="yuyv",
         )
+
+
+# ------------------------------------------------- reading by the index (bag_chunks) vs rosbags
+
+_COMPRESSION = {"lz4": Writer.CompressionFormat.LZ4, "bz2": Writer.CompressionFormat.BZ2}
+
+
+def _recompressed(src: Path, dst: Path, compression: str) -> Path:
+    """A message-by-message copy of ``src`` with ``compression`` ("none", "lz4", "bz2") chunks."""
+    writer = Writer(dst)
+    if compression != "none":
+        writer.set_compression(_COMPRESSION[compression])
+    with Reader(src) as reader, writer:
+        out = {
+            c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest)
+            for c in reader.connections
+        }
+        for conn, t_ns, raw in reader.messages():
+            writer.write(out[conn.id], t_ns, raw)
+    with Reader(dst) as reader:  # the copy really has the chunks asked for
+        assert {c.decompressor is decompressors[compression] for c in reader.chunks.values()} == {True}
+        assert len(reader.chunks) >= 2
+    return dst
+
+
+def _irregular_recording(path: Path, encoding: str = "rgb8") -> Path:
+    """Colour at 30 fps with jitter, a frame missing and an extra one between two; depth at 15 fps:
+    the timeline duplicates and drops colour frames and pairs most depth frames twice."""
+    rng = np.random.default_rng(1)
+    t_color = np.sort(np.append(np.delete(np.arange(24), 7), 15.45) / 30 + rng.uniform(-0.004, 0.004, 24))
+    t_depth = np.arange(12) / 15 + 0.003
+    return write_recording(path, t_color, t_depth, color_encoding=encoding)
+
+
+@pytest.fixture(scope="module", params=["none", "lz4", "bz2"])
+def irregular_bag(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    work = tmp_path_factory.mktemp(f"irregular_{request.param}")
+    return _recompressed(_irregular_recording(work / "src.bag"), work / "rec.bag", request.param)
+
+
+def _rosbags_payloads(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    with Reader(path) as reader:
+        return {
+            conn.topic: [(t_ns, bytes(raw)) for _, t_ns, raw in reader.messages(connections=[conn])]
+            for conn in reader.connections
+        }
+
+
+@pytest.mark.parametrize(
+    "config",
+    [MessageReaderConfig(), MessageReaderConfig(head_bytes=8, cached_chunks=1)],
+    ids=["default", "tight"],
+)
+def test_indexed_payloads_equal_rosbags_messages(
+    config: MessageReaderConfig, sdk_bag: Path, irregular_bag: Path
+) -> None:
+    """Every message of every topic (SDK bag: lz4 chunks; ours: none, lz4, bz2), in order, byte for byte.
+
+    ``tight`` re-reads every record header (8 bytes first) and keeps one decompressed chunk, so
+    the two image streams, read alternately, decompress their chunks again and again."""
+    for path in (sdk_bag, irregular_bag):
+        expected = _rosbags_payloads(path)
+        with Reader(path) as reader:
+            payloads = IndexedMessageReader(reader, config)
+            streams = {c.topic: payloads.messages(c) for c in reader.connections}
+            got: dict[str, list[tuple[int, bytes]]] = {topic: [] for topic in streams}
+            while streams:  # all topics read interleaved, as colour and depth are
+                for topic, messages in list(streams.items()):
+                    message = next(messages, None)
+                    if message is None:
+                        del streams[topic]
+                        continue
+                    assert message.payload.dtype == np.uint8 and message.payload.flags.writeable
+                    got[topic].append((message.t_ns, message.payload.tobytes()))
+        assert got == expected, path
+
+
+Expected = tuple[float, float, float, np.ndarray, np.ndarray | None]
+
+
+def _rosbags_frames(path: Path, fps: float, with_depth: bool) -> list[Expected]:
+    """(t_s, t_color_s, t_depth_s, RGB, raw depth) per output frame, from rosbags' ``messages()``,
+    header stamps and the constant-rate timeline: what the reader did before reading by the index."""
+    typestore = get_typestore(Stores.EMPTY)
+    with Reader(path) as reader:
+        for conn in reader.connections:
+            typestore.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+
+        def images(suffix: str) -> list[tuple[float, object]]:
+            conn = next(c for c in reader.connections if c.topic.endswith(suffix))
+            msgs = [typestore.deserialize_ros1(raw, conn.msgtype) for _, _, raw in reader.messages([conn])]
+            return [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m) for m in msgs]
+
+        color, depth = images("Color_0/image/data"), images("Depth_0/image/data")
+    frames = []
+    for p in ConstantRateTimeline(fps).pair(color, depth if with_depth else None):
+        c = p.color
+        pixels = np.asarray(c.data).reshape(c.height, c.width, 3)
+        rgb = pixels[..., ::-1] if c.encoding == "bgr8" else pixels
+        d = p.depth
+        raw = None if d is None else np.asarray(d.data).view("<u2").reshape(d.height, d.width)
+        frames.append((p.t_s, p.t_color_s, p.t_depth_s, rgb, raw))
+    return frames
+
+
+def _assert_frames_equal_rosbags(path: Path, fps: float, with_depth: bool) -> list[RGBDFrame]:
+    """Each frame equals the rosbags path; then it is overwritten, which must not change later
+    frames (duplicated colour frames and depth frames paired twice are independent arrays)."""
+    expected = _rosbags_frames(path, fps, with_depth)
+    kept = []
+    with open_recording(path) as rec:
+        for frame, (t_s, t_color_s, t_depth_s, rgb, raw) in zip(
+            rec.iter_frames(fps=fps, with_depth=with_depth, align=False), expected, strict=True
+        ):
+            assert (frame.t_s, frame.t_color_s) == (t_s, t_color_s)
+            np.testing.assert_array_equal(frame.t_depth_s, t_depth_s)  # NaN == NaN without depth
+            np.testing.assert_array_equal(frame.color_rgb, rgb, strict=True)
+            frame.color_rgb[:] = 0
+            if with_depth:
+                np.testing.assert_array_equal(frame.depth_raw, raw, strict=True)
+                frame.depth_raw[:] = 0
+            else:
+                assert frame.depth_raw is None and frame.depth_m is None
+            kept.append(frame)
+    assert all(not f.color_rgb.any() for f in kept)  # nothing re-filled an array handed out
+    return kept
+
+
+def test_real_bag_frames_equal_the_rosbags_path(sdk_bag: Path) -> None:
+    for with_depth in (True, False):
+        assert len(_assert_frames_equal_rosbags(sdk_bag, 6.0, with_depth)) == 1
+
+
+@pytest.mark.parametrize("with_depth", [True, False])
+def test_frames_equal_the_rosbags_path_with_duplicates_and_drops(
+    irregular_bag: Path, with_depth: bool
+) -> None:
+    frames = _assert_frames_equal_rosbags(irregular_bag, 30.0, with_depth)
+    with open_recording(irregular_bag) as rec:
+        report = rec.timeline(30.0)
+    assert report.duplicated_color >= 1 and report.dropped_color >= 1, report
+    if with_depth:
+        t_depth = [f.t_depth_s for f in frames]
+        assert len(set(t_depth)) < len(t_depth) - 5  # most depth frames serve two output frames
+
+
+def test_bgr_frames_equal_the_rosbags_path(tmp_path: Path) -> None:
+    """bgr8 is converted (a copy), rgb8 handed out in the message buffer: both paths agree."""
+    path = _recompressed(_irregular_recording(tmp_path / "src.bag", "bgr8"), tmp_path / "lz4.bag", "lz4")
+    _assert_frames_equal_rosbags(path, 30.0, with_depth=True)
+
+
+def test_corrupt_compressed_chunk_names_the_stream(tmp_path: Path) -> None:
+    path = _recompressed(_irregular_recording(tmp_path / "src.bag"), tmp_path / "bz2.bag", "bz2")
+    with Reader(path) as reader:
+        last = reader.chunks[reader.chunk_infos[-1].pos]
+    data = bytearray(path.read_bytes())
+    data[last.datapos + 100 : last.datapos + 164] = b"\x00" * 64
+    path.write_bytes(bytes(data))
+    with open_recording(path) as rec, pytest.raises(RecordingError) as info:
+        sum(1 for _ in rec.iter_frames(align=False))
+    message = str(info.value)
+    assert str(path) in message and "cannot be decompressed" in message
+    assert "corrupt data while reading /device_0/sensor_" in message and "/image/data" in message
+
+
+def test_message_reader_config_is_validated() -> None:
+    with pytest.raises(ValueError, match=r"head_bytes=4 \(need ≥ 8\)"):
+        MessageReaderConfig(head_bytes=4)
+    with pytest.raises(ValueError, match=r"cached_chunks=0 \(need ≥ 1\)"):
+        MessageReaderConfig(cached_chunks=0)
+
+
+@pytest.mark.parametrize(
+    ("field", "replacement", "problem"),
+    [
+        (b"", b"\x00\x00\x00\x00", "has no valid 'op' field"),  # the header length: an empty header
+        (b"time=", b"\x07\x00\x00\x00", "does not match the index"),  # the seconds of the record time
+        (b"conn=", b"\x63\x00\x00\x00", "the index points at a message of connection 99"),
+    ],
+    ids=["header_length", "time", "conn"],
+)
+def test_record_header_that_disagrees_with_the_index(
+    field: bytes, replacement: bytes, problem: str, tmp_path: Path
+) -> None:
+    """A colour record whose header was altered: the index and the record disagree, reading stops."""
+    good = write_recording(tmp_path / "good.bag", np.arange(12) / 30, np.arange(12) / 30)
+    with Reader(good) as reader:
+        conn = next(c for c in reader.connections if c.topic.endswith("Color_0/image/data"))
+        entry = reader.indexes[conn.id][10]
+        record = reader.chunks[entry.chunk_pos].datapos + entry.offset
+    data = bytearray(good.read_bytes())
+    at = record + (data.index(field, record) + len(field) - record if field else 0)
+    data[at : at + len(replacement)] = replacement
+    path = tmp_path / "altered.bag"
+    path.write_bytes(bytes(data))
+    with open_recording(path) as rec, pytest.raises(RecordingError) as info:
+        sum(1 for _ in rec.iter_frames(align=False))
+    message = str(info.value)
+    assert "corrupt data while reading /device_0/sensor_1/Color_0/image/data" in message
+    assert problem in message and str(path) in message

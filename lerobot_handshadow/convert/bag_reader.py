@@ -17,6 +17,9 @@ numbers are never assumed. Messages are decoded with the definitions the bag its
 
 Everything is lazy: opening reads the bag index and the few metadata messages; frames are read
 and decoded one at a time while iterating, so a 10-minute 30 fps recording is never in memory.
+Messages are read by the bag index (:mod:`~lerobot_handshadow.convert.bag_chunks`): a stream's
+frames are read without reading the other stream's, and an image is decoded in place in the
+buffer its message was read into (no copy) when its pixels need no conversion.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from rosbags.rosbag1 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from lerobot_handshadow.convert.align import AlignConfig, DepthAligner
+from lerobot_handshadow.convert.bag_chunks import BagMessage, IndexedMessageReader, MessageReaderConfig
 from lerobot_handshadow.convert.lens import SUPPORTED_DISTORTION_MODELS
 from lerobot_handshadow.convert.timeline import ConstantRateTimeline, TimelineReport
 from lerobot_handshadow.types import Intrinsics, RGBDFrame, RigidTransform
@@ -75,6 +79,7 @@ class BagReaderConfig:
     default_depth_units_m: float = 0.001
     """Depth units used when the bag has no ``Depth Units`` option (the D400 default)."""
     align: AlignConfig = field(default_factory=AlignConfig)
+    messages: MessageReaderConfig = field(default_factory=MessageReaderConfig)
 
 
 @dataclass(frozen=True)
@@ -131,6 +136,7 @@ class RealSenseRecording:
         if not path.is_file():
             raise RecordingError(f"{path}: no such file (expected a RealSense .bag recording)")
         self._reader = self._open_reader()
+        self._payloads = IndexedMessageReader(self._reader, config.messages)
         try:
             self._read_metadata()
         except BaseException:
@@ -211,8 +217,8 @@ class RealSenseRecording:
         conn = self._by_topic.get(topic)
         if conn is None:
             return None
-        for _, _, raw in self._messages(conn):
-            return self._typestore.deserialize_ros1(raw, conn.msgtype)
+        for message in self._messages(conn):
+            return self._typestore.deserialize_ros1(memoryview(message.payload), conn.msgtype)
         return None
 
     def _find_streams(self) -> dict[str, StreamTopics]:
@@ -372,8 +378,8 @@ class RealSenseRecording:
         conn = self._by_topic.get(f"{stream.prefix}/image/metadata")
         if conn is None:
             return None
-        for _, _, raw in self._messages(conn):
-            msg = self._typestore.deserialize_ros1(raw, conn.msgtype)
+        for message in self._messages(conn):
+            msg = self._typestore.deserialize_ros1(memoryview(message.payload), conn.msgtype)
             if msg.key == _TIMESTAMP_DOMAIN_KEY:
                 return str(msg.value)
         return None
@@ -392,33 +398,43 @@ class RealSenseRecording:
 
     # -- reading ---------------------------------------------------------------------------
 
-    def _messages(self, conn: Connection) -> Iterator[tuple[Connection, int, bytes]]:
+    def _messages(self, conn: Connection) -> Iterator[BagMessage]:
         try:
-            yield from self._reader.messages(connections=[conn])
-        except (ReaderError, AssertionError) as err:  # rosbags asserts record times match the index
-            problem = str(err) or "record time does not match the index"
-            raise self._error(
-                f"corrupt data while reading {conn.topic} ({problem}); copy or record it again"
-            ) from None
+            yield from self._payloads.messages(conn)
+        except ReaderError as err:
+            raise self._corrupt(conn, err) from None
 
-    def _frames(self, stream: StreamTopics) -> Iterator[tuple[float, bytes]]:
+    def _corrupt(self, conn: Connection, err: ReaderError) -> RecordingError:
+        return self._error(f"corrupt data while reading {conn.topic} ({err}); copy or record it again")
+
+    def _take(self, message: BagMessage) -> np.ndarray:
+        """``message.take()`` (a message taken again is read again), errors naming the recording."""
+        try:
+            return message.take()
+        except ReaderError as err:
+            raise self._corrupt(message.conn, err) from None
+
+    def _frames(self, stream: StreamTopics) -> Iterator[tuple[float, BagMessage]]:
         """(capture time in s, undecoded Image message) of every frame of ``stream``."""
         assert stream.data is not None
-        for _, t_ns, raw in self._messages(stream.data):
+        for message in self._messages(stream.data):
             if self._use_header_stamps:
                 try:  # sensor_msgs/Image starts with its Header: uint32 seq, uint32 sec, uint32 nsec
-                    _, sec, nsec = struct.unpack_from("<III", raw, 0)
+                    _, sec, nsec = struct.unpack_from("<III", message.payload, 0)
                 except struct.error:
-                    raise self._error(f"corrupt image message in {stream.data.topic} at {t_ns} ns") from None
-                yield sec + nsec * 1e-9, raw
+                    raise self._error(
+                        f"corrupt image message in {stream.data.topic} at {message.t_ns} ns"
+                    ) from None
+                yield sec + nsec * 1e-9, message
             else:
-                yield t_ns * 1e-9, raw
+                yield message.t_ns * 1e-9, message
 
-    def _image(self, raw: bytes, stream: StreamTopics, intr: Intrinsics) -> tuple[Any, np.ndarray]:
-        """Deserialise an Image and return it with its (height, step) byte rows."""
+    def _image(self, message: BagMessage, stream: StreamTopics, intr: Intrinsics) -> tuple[Any, np.ndarray]:
+        """Deserialise an Image and return it with its (height, step) byte rows, a view of the
+        message buffer (taken from ``message``: writable, and the caller's alone)."""
         assert stream.data is not None
         try:
-            msg = self._typestore.deserialize_ros1(raw, stream.data.msgtype)
+            msg = self._typestore.deserialize_ros1(memoryview(self._take(message)), stream.data.msgtype)
         except Exception as err:  # rosbags' deserialiser raises several error types on bad bytes
             raise self._error(f"corrupt image message in {stream.data.topic}: {err}") from None
         if (msg.width, msg.height) != (intr.width, intr.height):
@@ -433,32 +449,34 @@ class RealSenseRecording:
             )
         return msg, data[: msg.step * msg.height].reshape(msg.height, msg.step)
 
-    def _decode_color(self, raw: bytes) -> np.ndarray:
-        """Undecoded colour Image message → (H, W, 3) uint8 RGB."""
+    def _decode_color(self, message: BagMessage) -> np.ndarray:
+        """Undecoded colour Image message → (H, W, 3) uint8 RGB (writable, independent)."""
         intr = self.color_intrinsics
-        msg, rows = self._image(raw, self._color, intr)
+        msg, rows = self._image(message, self._color, intr)
         encoding = COLOR_ENCODINGS.get(str(msg.encoding).lower())
         w, h = intr.width, intr.height
         if encoding in ("rgb8", "bgr8", "rgba8", "bgra8"):
             channels = 4 if encoding.endswith("a8") else 3
             pixels = rows[:, : w * channels].reshape(h, w, channels)
-            # A writable copy: the message bytes are read-only.
-            return (pixels[..., 2::-1] if encoding.startswith("bgr") else pixels[..., :3]).copy()
+            # rgb8 without row padding is the message buffer itself; other layouts are copied.
+            return np.ascontiguousarray(pixels[..., 2::-1] if encoding.startswith("bgr") else pixels[..., :3])
         if encoding in ("yuyv", "uyvy"):
             code = cv2.COLOR_YUV2RGB_YUYV if encoding == "yuyv" else cv2.COLOR_YUV2RGB_UYVY
             return cv2.cvtColor(np.ascontiguousarray(rows[:, : 2 * w].reshape(h, w, 2)), code)
         raise self._error(f"{self._color.prefix}: colour frame encoding {msg.encoding!r} is not supported")
 
-    def _decode_depth(self, raw: bytes) -> np.ndarray:
-        """Undecoded depth Image message → (H, W) uint16 raw depth codes (0 = no depth)."""
+    def _decode_depth(self, message: BagMessage) -> np.ndarray:
+        """Undecoded depth Image message → (H, W) uint16 raw codes (0 = no depth), writable, independent."""
         intr = self.depth_intrinsics
-        msg, rows = self._image(raw, self._depth, intr)
+        msg, rows = self._image(message, self._depth, intr)
         if str(msg.encoding).lower() not in DEPTH_ENCODINGS:
             raise self._error(
                 f"{self._depth.prefix}: depth frame encoding {msg.encoding!r} is not z16/mono16"
             )
         dtype = ">u2" if msg.is_bigendian else "<u2"
-        return rows[:, : 2 * intr.width].copy().view(dtype).astype(np.uint16, copy=False)
+        codes = np.ascontiguousarray(rows[:, : 2 * intr.width]).view(dtype).astype(np.uint16, copy=False)
+        # The message buffer itself, unless byte-swapped or (odd header length) at an odd address.
+        return np.require(codes, requirements=["ALIGNED", "WRITEABLE"])
 
     @cached_property
     def aligner(self) -> DepthAligner:

@@ -1,0 +1,210 @@
+"""Message payloads of a ROS1 bag, read at the positions of the index rosbags already parsed.
+
+``rosbags.rosbag1.Reader.messages`` reads and parses a whole chunk for the first message it
+needs from it, and a second iterator (the other image stream) reads the same chunks again.
+Here each message is found from its index entry (chunk data position + offset):
+
+* uncompressed chunks (``none``): one small ``pread`` of the record header, then one ``preadv``
+  of the message data straight into a fresh buffer: the other streams' messages are never read;
+* compressed chunks (``bz2``, ``lz4``): each chunk is decompressed once into a small cache
+  that every stream reads from.
+
+The record header is checked against the index (a message record of that connection, at that
+record time); anything else raises rosbags' :class:`~rosbags.rosbag1.ReaderError`. Payloads
+are fresh writable ``uint8`` arrays: nothing refers to them once the caller drops them.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from collections import OrderedDict
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from rosbags.interfaces import Connection
+from rosbags.rosbag1 import Reader, ReaderError
+from rosbags.rosbag1.reader import Chunk, Compression, IndexData, RecordType, decompressors
+
+_U32 = struct.Struct("<I")
+_TIME = struct.Struct("<II")
+_NO_COMPRESSION = decompressors[Compression.NONE.value]
+
+
+@dataclass(frozen=True)
+class MessageReaderConfig:
+    """How message records are read."""
+
+    head_bytes: int = 128
+    """Bytes read first at a record (its header and data length; a longer header costs a second read)."""
+    cached_chunks: int = 2
+    """Decompressed chunks kept (two cover the colour and depth streams of one time window)."""
+
+    def __post_init__(self) -> None:
+        if self.head_bytes < 8 or self.cached_chunks < 1:
+            raise ValueError(
+                f"MessageReaderConfig: head_bytes={self.head_bytes} (need ≥ 8) and "
+                f"cached_chunks={self.cached_chunks} (need ≥ 1)"
+            )
+
+
+@dataclass(eq=False)
+class BagMessage:
+    """One message: its connection, record time (ns since the epoch), index entry and payload.
+
+    ``payload`` is the serialised ROS1 message. :meth:`take` hands it to a caller to keep (and
+    write into); a message taken twice (a frame used for two output frames) is read again.
+    """
+
+    conn: Connection
+    t_ns: int
+    entry: IndexData
+    payload: np.ndarray
+    source: IndexedMessageReader = field(repr=False)
+    taken: bool = False
+
+    def take(self) -> np.ndarray:
+        """The payload for the caller alone: this buffer the first time, a fresh read after."""
+        if self.taken:
+            return self.source.payload(self.conn, self.entry)
+        self.taken = True
+        return self.payload
+
+
+class _FileChunk:
+    """An uncompressed chunk: bytes are read from the file where they are."""
+
+    def __init__(self, fd: int, chunk: Chunk) -> None:
+        self.fd, self.start, self.size = fd, chunk.datapos, chunk.datasize
+
+    def peek(self, pos: int, n: int) -> bytes:
+        return os.pread(self.fd, max(0, min(n, self.size - pos)), self.start + pos)
+
+    def read(self, pos: int, n: int) -> np.ndarray:
+        out = np.empty(n, dtype=np.uint8)
+        got = os.preadv(self.fd, [out], self.start + pos)
+        if got != n:
+            raise ReaderError(f"Got only {got} of requested {n} bytes.")
+        return out
+
+
+class _MemoryChunk:
+    """A decompressed chunk held in memory."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data, self.size = data, len(data)
+
+    def peek(self, pos: int, n: int) -> bytes:
+        return self.data[pos : pos + n]
+
+    def read(self, pos: int, n: int) -> np.ndarray:
+        return np.frombuffer(self.data, dtype=np.uint8, count=n, offset=pos).copy()
+
+
+def _header_fields(header: bytes) -> dict[bytes, bytes]:
+    """``name=value`` fields of a record header (each preceded by its uint32 length)."""
+    fields: dict[bytes, bytes] = {}
+    pos, end = 0, len(header)
+    while pos < end:
+        if pos + 4 > end:
+            raise ReaderError("Header field size could not be read.")
+        (size,) = _U32.unpack_from(header, pos)
+        pos += 4
+        if pos + size > end:
+            raise ReaderError("Declared field size is too large for header.")
+        name, sep, value = header[pos : pos + size].partition(b"=")
+        if not sep:
+            raise ReaderError("Header field could not be parsed.")
+        fields[name] = value
+        pos += size
+    return fields
+
+
+class IndexedMessageReader:
+    """Reads message payloads of an open rosbags :class:`Reader` by its index (while it is open)."""
+
+    def __init__(self, reader: Reader, config: MessageReaderConfig | None = None) -> None:
+        self.config = config or MessageReaderConfig()
+        self._reader = reader
+        self._cache: OrderedDict[int, _MemoryChunk] = OrderedDict()
+
+    def messages(self, conn: Connection) -> Iterator[BagMessage]:
+        """Every message of ``conn`` in record-time order (the order of rosbags' ``messages()``)."""
+        for entry in self._reader.indexes[conn.id]:
+            yield BagMessage(conn, entry.time, entry, self.payload(conn, entry), self)
+
+    def payload(self, conn: Connection, entry: IndexData) -> np.ndarray:
+        """The serialised message of ``conn`` that index ``entry`` points at, as a fresh array."""
+        chunk = self._chunk(entry.chunk_pos)
+        pos = entry.offset
+        while True:
+            header, data_pos, data_len = self._record(chunk, pos)
+            op = header.get(b"op", b"")
+            if len(op) != 1:
+                raise ReaderError(f"Record at chunk offset {pos} has no valid 'op' field.")
+            if op[0] != RecordType.CONNECTION:
+                break
+            pos = data_pos + data_len
+        if op[0] != RecordType.MSGDATA:
+            raise ReaderError("Expected to find message data.")
+        conn_field, time_field = header.get(b"conn", b""), header.get(b"time", b"")
+        if len(conn_field) != 4 or len(time_field) != 8:
+            raise ReaderError(f"Message record at chunk offset {pos} lacks valid 'conn'/'time' fields.")
+        if _U32.unpack(conn_field)[0] != conn.id:
+            raise ReaderError(
+                f"the index points at a message of connection {_U32.unpack(conn_field)[0]}, not {conn.id}"
+            )
+        sec, nsec = _TIME.unpack(time_field)
+        if sec * 10**9 + nsec != entry.time:
+            raise ReaderError(
+                f"record time {sec * 10**9 + nsec} ns does not match the index ({entry.time} ns)"
+            )
+        return chunk.read(data_pos, data_len)
+
+    def _record(self, chunk: _FileChunk | _MemoryChunk, pos: int) -> tuple[dict[bytes, bytes], int, int]:
+        """(header fields, data position, data length) of the record at chunk offset ``pos``."""
+        head = chunk.peek(pos, self.config.head_bytes)
+        if len(head) < 4:
+            raise ReaderError(f"Record at chunk offset {pos} runs past the end of its chunk.")
+        (header_len,) = _U32.unpack_from(head, 0)
+        data_pos = pos + 8 + header_len
+        if data_pos > chunk.size:
+            raise ReaderError(
+                f"Record header of {header_len} bytes at chunk offset {pos} runs past the end of its "
+                f"chunk ({chunk.size} bytes)."
+            )
+        if len(head) < 8 + header_len:
+            head = chunk.peek(pos, 8 + header_len)
+            if len(head) < 8 + header_len:
+                raise ReaderError(f"Got only {len(head)} of requested {8 + header_len} bytes.")
+        (data_len,) = _U32.unpack_from(head, 4 + header_len)
+        if data_pos + data_len > chunk.size:
+            raise ReaderError(
+                f"Record data of {data_len} bytes at chunk offset {pos} runs past the end of its "
+                f"chunk ({chunk.size} bytes)."
+            )
+        return _header_fields(head[4 : 4 + header_len]), data_pos, data_len
+
+    def _chunk(self, chunk_pos: int) -> _FileChunk | _MemoryChunk:
+        if self._reader.bio is None:  # closed: its file descriptor may be another file's by now
+            raise ReaderError("Reader is not open.")
+        fd = self._reader.bio.fileno()
+        chunk = self._reader.chunks[chunk_pos]
+        if chunk.decompressor is _NO_COMPRESSION:
+            return _FileChunk(fd, chunk)
+        cached = self._cache.get(chunk_pos)
+        if cached is not None:
+            self._cache.move_to_end(chunk_pos)
+            return cached
+        raw = os.pread(fd, chunk.datasize, chunk.datapos)
+        if len(raw) != chunk.datasize:
+            raise ReaderError(f"Got only {len(raw)} of requested {chunk.datasize} bytes.")
+        try:
+            cached = _MemoryChunk(chunk.decompressor(raw))
+        except (OSError, ValueError, RuntimeError, EOFError) as err:  # bz2 and lz4 errors
+            raise ReaderError(f"The chunk at byte {chunk_pos} cannot be decompressed ({err}).") from None
+        self._cache[chunk_pos] = cached
+        while len(self._cache) > self.config.cached_chunks:
+            self._cache.popitem(last=False)
+        return cached
