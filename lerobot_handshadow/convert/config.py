@@ -79,8 +79,8 @@ class OutputConfig:
     encoder_threads: int | None = 1
     """Threads of the video encoder; ``None`` lets the codec use all cores (and starve detection)."""
     writer_niceness: int = 10
-    """Scheduling niceness (0–19) of the writer process (decoding, encoding, LeRobot's writing):
-    MediaPipe's detection sets the pace, and the writer takes the CPU time detection leaves."""
+    """Scheduling niceness (0–19) of the writer process's video decoding and encoding: MediaPipe's
+    detection sets the pace, and the encoder, which is faster, takes the CPU time detection leaves."""
     encoder_queue_frames: int = 60
     """Frames each video encoder may buffer; the writer waits while the queue is full (no frame is
     ever dropped)."""

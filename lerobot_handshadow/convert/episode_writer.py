@@ -17,7 +17,9 @@ import logging
 import multiprocessing
 import os
 import signal
+import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -195,7 +197,6 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
     """Entry point of the writer process: LeRobot in one thread, videos in another, messages here."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it then closes us
     logging.basicConfig(level=log_level, format=LOG_FORMAT, datefmt="%H:%M:%S")
-    os.nice(spec.output.writer_niceness)  # detection sets the pace
     send_lock = threading.Lock()
 
     def report(*message: Any) -> None:
@@ -204,7 +205,11 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
 
     writer = _DatasetWriter(spec)
     work = ThreadPoolExecutor(1, thread_name_prefix="handshadow-dataset")
-    streams = ThreadPoolExecutor(1, thread_name_prefix="handshadow-video")
+    # Videos (and the encoder threads they start) yield to detection; importing LeRobot does not,
+    # since on a short recording it is the last thing to finish.
+    streams = ThreadPoolExecutor(
+        1, thread_name_prefix="handshadow-video", initializer=os.nice, initargs=(spec.output.writer_niceness,)
+    )
     failed: list[bool] = []
 
     def run(step: Callable[..., Any], *args: Any) -> Any:
@@ -258,6 +263,11 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
         with contextlib.suppress(OSError):
             report("closed")
         conn.close()
+    # All written and reported: skip the interpreter's teardown (≈ 1 s with torch loaded).
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def _stream_videos(
@@ -305,6 +315,7 @@ def _stream_videos(
             if not gate.aborted:
                 videos = {key: encoder.finish() for key, encoder in encoders.items()}
                 done = True
+                logger.debug("%s: %d frames encoded", bag.name, len(written))
         finally:
             frames.close()
             bar.close()
@@ -342,6 +353,7 @@ class _DatasetWriter:
         self.dataset: Any = None
 
     def create(self) -> None:
+        started = time.perf_counter()
         from lerobot.configs.video import RGBEncoderConfig
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -358,11 +370,13 @@ class _DatasetWriter:
             streaming_encoding=True,  # save_episode takes finished videos (EncodedEpisode)
             encoder_threads=output.encoder_threads,
         )
+        logger.debug("LeRobot imported and the dataset created in %.1f s", time.perf_counter() - started)
 
     def save(self, episode: Future[EpisodeVideos | None], action: np.ndarray, kept: np.ndarray) -> None:
         videos = episode.result()
         if videos is None:
             return  # streaming failed and said why
+        started = time.perf_counter()
         if not np.array_equal(videos.written, kept):
             raise ConversionError(
                 f"the video got timeline frames {_span(videos.written)} but the episode is frames "
@@ -381,6 +395,7 @@ class _DatasetWriter:
             )
         with without_image_embedding(self.dataset):
             self.dataset.save_episode()
+        logger.debug("episode of %d frames saved in %.2f s", len(kept), time.perf_counter() - started)
 
     def finalize(self, failed: bool) -> None:
         if self.dataset is None:

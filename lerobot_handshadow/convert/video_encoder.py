@@ -107,25 +107,23 @@ class FrameStats:
 
     def __init__(self, channels: int, levels: int) -> None:
         self.levels = levels
-        self._offsets = np.arange(channels) * levels
-        self._histogram = np.zeros(channels * levels, dtype=np.int64)
+        self._histogram = np.zeros((channels, levels), dtype=np.int64)
         self.frames = 0
 
     def update(self, image_hwc: np.ndarray) -> None:
         """Add one (H, W, C) frame."""
         h, w = image_hwc.shape[:2]
         step = max(h, w) // STATS_TARGET_PX if max(h, w) >= STATS_DOWNSAMPLE_ABOVE_PX else 1
-        sampled = image_hwc[::step, ::step].reshape(-1, len(self._offsets))
-        self._histogram += np.bincount(
-            (sampled + self._offsets).ravel(), minlength=self._histogram.size
-        )
+        sampled = image_hwc[::step, ::step]
+        for channel, histogram in enumerate(self._histogram):  # C channels: 3 calls of 0.06 ms
+            histogram += np.bincount(sampled[..., channel].ravel(), minlength=self.levels)
         self.frames += 1
 
     def result(self) -> dict[str, np.ndarray] | None:
         """The statistics, or ``None`` below two frames (as LeRobot's streaming encoder)."""
         if self.frames < 2:
             return None
-        histogram = self._histogram.reshape(len(self._offsets), self.levels)
+        histogram = self._histogram
         values = np.arange(self.levels, dtype=np.float64)
         count = histogram.sum(axis=1)
         mean = histogram @ values / count
