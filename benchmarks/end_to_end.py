@@ -46,13 +46,11 @@ from lerobot_handshadow.convert.bag_reader import open_recording
 CONFIGS: dict[str, tuple[str, int]] = {
     "default (h264 ultrafast crf 26)": ("", 1),
     "writer niceness 0": ("output: {writer_niceness: 0}\n", 1),
-    "2 encoder threads": ("output: {encoder_threads: 2}\n", 1),
     "h264 veryfast crf 23": ("output: {preset: veryfast, crf: 23}\n", 1),
     "AV1 (LeRobot's codec, 1 thread)": ("output: {vcodec: libsvtav1, preset: null, crf: null}\n", 1),
-    "AV1, all encoder threads": (
-        "output: {vcodec: libsvtav1, preset: null, crf: null, encoder_threads: null}\n", 1),
     "num_hands: 2": ("detector: {num_hands: 2}\n", 1),
     "2 detectors": ("", 2),
+    "2 detectors, 150-frame chunks": ("observe: {chunk_frames: 150, warmup_frames: 30}\n", 2),
 }
 """Per benchmarked configuration: YAML overrides of ``ConvertConfig`` and detector workers."""
 TARGET_FPS = 60.0

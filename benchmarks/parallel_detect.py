@@ -1,10 +1,12 @@
 """Pass 1 with one vs several MediaPipe detectors: speed and agreement of the observations.
 
-Runs ``observe_hand`` (decode, detection, selection, ROI alignment, deprojection) over a recording
-with ``detect_workers`` = 1 (strictly sequential) and 2 (interleaved chunks, ``ObserveConfig``),
-``--repeats`` times each, and compares the two tracks frame by frame: frames whose detection
-differs, and the pixel / 3-D differences of the followed hand where both found it. Recordings:
-the rendered 10 s sample and the real hand video with constructed depth.
+Runs ``observe_hand`` (decode, detection, selection, window alignment, deprojection) over a
+recording with ``detect_workers`` = 1 (strictly sequential) and 2 (interleaved chunks,
+``ObserveConfig``) for several chunk / warm-up lengths, ``--repeats`` times each, and compares each
+parallel track with the sequential one frame by frame: frames whose detection differs, and the
+pixel / 3-D differences of the followed hand where both found it. On the rendered sample it also
+gives the landmarks' distance to the rendered skeleton (ground truth). Recordings: the rendered
+10 s sample and the real hand video with constructed depth.
 
     .venv/bin/python benchmarks/parallel_detect.py [--repeats 2]
 """
@@ -31,17 +33,48 @@ from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import HandObservations, ObserveConfig, observe_hand
+from lerobot_handshadow.convert.sample import truth_path
+
+LAYOUTS = {
+    "1 detector (default)": ObserveConfig(),
+    "2 detectors, 60-frame chunks, 3 warm-up": ObserveConfig(detect_workers=2),
+    "2 detectors, 150-frame chunks, 30 warm-up": ObserveConfig(detect_workers=2, chunk_frames=150,
+                                                               warmup_frames=30),
+}
+"""Pass-1 layouts compared; the first is the reference."""
 
 
-def run(bag: Path, workers: int, config: ConvertConfig) -> HandObservations:
-    detectors = [MediaPipeHandDetector(config.detector) for _ in range(workers)]
+def run(bag: Path, layout: ObserveConfig, config: ConvertConfig) -> HandObservations:
+    detectors = [MediaPipeHandDetector(config.detector) for _ in range(layout.detect_workers)]
     try:
         with open_recording(bag) as rec:
             return observe_hand(rec, detectors, HandSelector(config.selection), config.deproject,
-                                rec.color_fps, False, ObserveConfig(detect_workers=workers))
+                                rec.color_fps, False, layout)
     finally:
         for detector in detectors:
             detector.close()
+
+
+def agreement(a: HandObservations, b: HandObservations) -> dict[str, float]:
+    """How track ``b`` differs from the reference ``a``."""
+    both = a.detected & b.detected
+    uv_diff = np.abs(a.uv_px[both] - b.uv_px[both]).max(axis=(1, 2)) if both.any() else np.zeros(0)
+    p_diff = np.linalg.norm(a.p_cam_m - b.p_cam_m, axis=-1)[both]
+    p_diff = p_diff[np.isfinite(p_diff)]
+    return {
+        "frames_detection_differs": int((a.detected != b.detected).sum()),
+        "uv_max_diff_px_median": float(np.median(uv_diff)) if uv_diff.size else 0.0,
+        "uv_max_diff_px_max": float(uv_diff.max()) if uv_diff.size else 0.0,
+        "p_cam_diff_mm_max": float(p_diff.max() * 1e3) if p_diff.size else 0.0,
+    }
+
+
+def truth_error(obs: HandObservations, bag: Path) -> dict[str, float]:
+    """Landmarks against the rendered skeleton, where detected: pixels, and 3-D in the camera frame."""
+    truth = np.load(truth_path(bag))
+    uv = np.linalg.norm(obs.uv_px - truth["uv_px"], axis=-1)[obs.detected]
+    p = np.linalg.norm(obs.p_cam_m - truth["p_cam_m"], axis=-1)[obs.detected]
+    return {"uv_error_px_median": float(np.median(uv)), "p_cam_error_mm_median": float(np.nanmedian(p) * 1e3)}
 
 
 def main() -> None:
@@ -52,42 +85,37 @@ def main() -> None:
     config = ConvertConfig()
     rows, out = [], {}
     for name, bag in (("synthetic", sample_bag(10.0)), ("real video", video_bag())):
-        obs, walls = {}, {}
-        for workers in (1, 2):
+        reference: HandObservations | None = None
+        out[name] = {}
+        for label, layout in LAYOUTS.items():
             timings = []
             for _ in range(args.repeats):
-                obs[workers], timing = timed(lambda w=workers, b=bag: run(b, w, config))
+                obs, timing = timed(lambda b=bag, lay=layout: run(b, lay, config))
                 timings.append(timing)
-            walls[workers] = (float(np.median([t.wall_s for t in timings])),
-                              float(np.median([t.cpu_s for t in timings])))
-        a, b = obs[1], obs[2]
-        n = len(a.t_s)
-        both = a.detected & b.detected
-        uv_diff = np.abs(a.uv_px[both] - b.uv_px[both]).max(axis=(1, 2)) if both.any() else np.zeros(0)
-        p_diff = np.linalg.norm(a.p_cam_m - b.p_cam_m, axis=-1)[both]
-        p_diff = p_diff[np.isfinite(p_diff)]
-        result = {
-            "frames": n,
-            "wall_s": {str(k): v[0] for k, v in walls.items()},
-            "cpu_s": {str(k): v[1] for k, v in walls.items()},
-            "detected": {"1": int(a.detected.sum()), "2": int(b.detected.sum())},
-            "frames_detection_differs": int((a.detected != b.detected).sum()),
-            "uv_max_diff_px_median": float(np.median(uv_diff)) if uv_diff.size else 0.0,
-            "uv_max_diff_px_max": float(uv_diff.max()) if uv_diff.size else 0.0,
-            "p_cam_diff_mm_max": float(p_diff.max() * 1e3) if p_diff.size else 0.0,
-        }
-        out[name] = result
-        diff = (f"{result['frames_detection_differs']} frames; uv Δ median "
-                f"{result['uv_max_diff_px_median']:.3f} / max {result['uv_max_diff_px_max']:.2f} px; "
-                f"3-D Δ max {result['p_cam_diff_mm_max']:.1f} mm")
-        for workers in (1, 2):
-            rows.append([name, str(workers), f"{n / walls[workers][0]:.1f}",
-                         f"{walls[workers][1] / n * 1e3:.1f}", str(result["detected"][str(workers)]),
-                         "—" if workers == 1 else diff])
+            n = len(obs.t_s)
+            wall = float(np.median([t.wall_s for t in timings]))
+            cpu = float(np.median([t.cpu_s for t in timings]))
+            result: dict[str, float] = {"frames": n, "wall_s": wall, "cpu_s": cpu,
+                                        "detected": int(obs.detected.sum())}
+            if name == "synthetic":
+                result.update(truth_error(obs, bag))
+            if reference is None:
+                reference = obs
+                diff = "—"
+            else:
+                result.update(agreement(reference, obs))
+                diff = (f"{result['frames_detection_differs']} frames; uv Δ median "
+                        f"{result['uv_max_diff_px_median']:.2f} / max {result['uv_max_diff_px_max']:.1f} px; "
+                        f"3-D Δ max {result['p_cam_diff_mm_max']:.1f} mm")
+            truth = (f"{result['uv_error_px_median']:.2f} px / {result['p_cam_error_mm_median']:.1f} mm"
+                     if name == "synthetic" else "—")
+            out[name][label] = result
+            rows.append([name, label, f"{n / wall:.1f}", f"{cpu / n * 1e3:.1f}", str(result["detected"]),
+                         truth, diff])
     print(machine_markdown(machine_info()) + "\n")
-    print(markdown_table(["recording", "detectors", "pass-1 frames/s", "CPU ms/frame", "frames with hand",
-                          "difference to 1 detector"], rows))
-    print(f"\nwritten {write_json('parallel_detect', out)}")
+    print(markdown_table(["recording", "pass 1", "frames/s", "CPU ms/frame", "frames with hand",
+                          "error vs truth (median)", "difference to 1 detector"], rows))
+    print(f"\nMedian of {args.repeats} runs.\nwritten {write_json('parallel_detect', out)}")
 
 
 if __name__ == "__main__":

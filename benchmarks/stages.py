@@ -11,9 +11,12 @@ Each stage runs alone over every frame of a recording (default: the rendered 10 
 * offline retargeting: landmark bridging + smoothing, target pose, gripper, IK (warm-started),
   joint smoothing + limits, follower units (each timed over the whole track, divided by frames);
 * the writer process's second decode of the colour frames;
-* dataset writing without video (``add_frame`` / ``save_episode`` / ``finalize`` of action and state);
-* video encoding with LeRobot's streaming encoder on the converter's encoder threads (the default
-  x264 settings, x264 veryfast, and LeRobot's default AV1).
+* the colour video's image statistics (``FrameStats``, on the encoder thread);
+* dataset writing as the writer process does it: ``create``, ``add_frame`` of action and state,
+  ``save_episode`` taking the finished video (``EncodedEpisode``), ``finalize``;
+* video encoding with the converter's encoder (``VideoEncoder``, statistics included) on its thread
+  count: the default x264 settings, x264 veryfast, LeRobot's default AV1; and for reference
+  LeRobot's own streaming encoder with the default settings (what the converter used before).
 
 Wall time and process CPU time (all threads) are both reported: on a shared machine the CPU
 time is the steadier number. Prints a markdown table and writes ``outputs/bench/stages.json``.
@@ -47,7 +50,7 @@ from lerobot.datasets.video_utils import StreamingVideoEncoder
 from lerobot_handshadow.convert import retarget as rt
 from lerobot_handshadow.convert.align import AlignConfig, DepthAligner
 from lerobot_handshadow.convert.bag_reader import open_recording
-from lerobot_handshadow.convert.config import ConvertConfig
+from lerobot_handshadow.convert.config import ConvertConfig, OutputConfig
 from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, dataset_features
 from lerobot_handshadow.convert.deproject import deproject_landmarks
 from lerobot_handshadow.convert.episode_writer import without_image_embedding
@@ -59,6 +62,13 @@ from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetecto
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.joint_smoothing import smooth_joints
 from lerobot_handshadow.convert.observe import HandObservations
+from lerobot_handshadow.convert.video_encoder import (
+    EncodedEpisode,
+    FrameStats,
+    VideoEncoder,
+    rgb_codec,
+    rgb_frame,
+)
 from lerobot_handshadow.robot.ik import solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import joints_to_action
@@ -162,40 +172,71 @@ def retarget_stages(obs: HandObservations, config: ConvertConfig, fps: float, re
     return out
 
 
-def dataset_writing(actions: np.ndarray, fps: int, config: ConvertConfig, repeats: int) -> dict[str, float]:
-    """``create`` + ``add_frame`` + ``save_episode`` + ``finalize`` of action and state only (no video),
-    as the converter's writer process does them."""
-    features = {k: v for k, v in dataset_features(480, 640, config.output).items() if v["dtype"] != "video"}
-    actions = actions.astype(np.float32)
+def encode(frames: list[RGBDFrame], fps: int, output: OutputConfig, path: Path) -> tuple[Path, dict | None]:
+    """The converter's encoder (with statistics) on the colour frames, into ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    encoder = VideoEncoder("observation.images.egocentric", path, fps, lambda: (rgb_codec(output), rgb_frame),
+                           FrameStats(3, 256), output.encoder_queue_frames)
+    for f in frames:
+        encoder.put(f.color_rgb)
+    return encoder.finish()
 
-    def write() -> None:
-        root = Path(tempfile.mkdtemp(prefix="handshadow-bench-")) / "ds"
-        try:
-            ds = LeRobotDataset.create("bench/write", fps=fps, features=features, root=root,
-                                       robot_type=ROBOT_TYPE, use_videos=False)
+
+def dataset_writing(
+    frames: list[RGBDFrame], actions: np.ndarray, fps: int, config: ConvertConfig, repeats: int
+) -> dict[str, float]:
+    """``create`` + ``add_frame`` + ``save_episode`` (taking a finished video) + ``finalize``, as the
+    converter's writer process does them; the video is encoded before each timed run."""
+    features = dataset_features(480, 640, config.output)
+    key = "observation.images.egocentric"
+    template = np.broadcast_to(np.zeros(1, np.uint8), frames[0].color_rgb.shape)
+    actions = actions.astype(np.float32)
+    runs = []
+    for _ in range(repeats):
+        tmp = Path(tempfile.mkdtemp(prefix="handshadow-bench-"))
+        video = encode(frames, fps, config.output, tmp / "video" / "video.mp4")
+
+        def write(tmp: Path = tmp, video: tuple = video) -> None:
+            ds = LeRobotDataset.create("bench/write", fps=fps, features=features, root=tmp / "ds",
+                                       robot_type=ROBOT_TYPE, use_videos=True, video_backend="pyav",
+                                       rgb_encoder=RGBEncoderConfig(**config.output.encoder_options()),
+                                       streaming_encoding=True)
+            ds.writer._streaming_encoder = EncodedEpisode({key: video}, len(actions))
             for a in actions:
-                ds.add_frame({"action": a, "observation.state": a, "task": config.task})
+                ds.add_frame({"action": a, "observation.state": a, "task": config.task, key: template})
             with without_image_embedding(ds):  # as the converter saves
                 ds.save_episode()
             ds.finalize()
+
+        try:
+            runs.append(timed(write)[1])
         finally:
-            shutil.rmtree(root.parent, ignore_errors=True)
+            shutil.rmtree(tmp, ignore_errors=True)
+    return median_timing(runs, len(actions))
 
-    return median_timing(repeat(write, repeats), len(actions))
 
+def video_encoding(frames: list[RGBDFrame], fps: int, output: OutputConfig, repeats: int) -> dict:
+    """The converter's encoder with ``output``'s codec settings, statistics included."""
 
-def video_encoding(
-    frames: list[RGBDFrame], fps: int, encoder: RGBEncoderConfig, threads: int | None, repeats: int
-) -> dict:
-    """LeRobot's streaming encoder (the one the converter uses, with its thread count) on the colour
-    frames, including LeRobot's per-frame colour conversion and image statistics."""
-    key = "observation.images.egocentric"
-
-    def encode() -> None:
+    def run() -> None:
         tmp = Path(tempfile.mkdtemp(prefix="handshadow-bench-"))
         try:
-            enc = StreamingVideoEncoder(fps, rgb_encoder=encoder, queue_maxsize=len(frames) + 1,
-                                        encoder_threads=threads)
+            encode(frames, fps, output, tmp / "video.mp4")
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    return median_timing(repeat(run, repeats), len(frames))
+
+
+def lerobot_video_encoding(frames: list[RGBDFrame], fps: int, output: OutputConfig, repeats: int) -> dict:
+    """LeRobot's streaming encoder with the same codec settings (its PIL conversion and statistics)."""
+    key = "observation.images.egocentric"
+
+    def run() -> None:
+        tmp = Path(tempfile.mkdtemp(prefix="handshadow-bench-"))
+        try:
+            enc = StreamingVideoEncoder(fps, rgb_encoder=RGBEncoderConfig(**output.encoder_options()),
+                                        queue_maxsize=len(frames) + 1, encoder_threads=output.encoder_threads)
             enc.start_episode([key], tmp)
             for f in frames:
                 enc.feed_frame(key, f.color_rgb)
@@ -204,7 +245,14 @@ def video_encoding(
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
-    return median_timing(repeat(encode, repeats), len(frames))
+    return median_timing(repeat(run, repeats), len(frames))
+
+
+def image_statistics(frames: list[RGBDFrame]) -> None:
+    stats = FrameStats(3, 256)
+    for f in frames:
+        stats.update(f.color_rgb)
+    stats.result()
 
 
 def main() -> None:
@@ -268,14 +316,21 @@ def main() -> None:
     ik_iterations = retarget_times.pop("_ik_iterations_mean")
     results.update(retarget_times)
     traj = rt.retarget(obs, config, load_chain(), camera_to_base(config.camera), fps)
-    results["dataset writing (no video)"] = dataset_writing(traj.action, int(fps), config, args.repeats)
-    default = RGBEncoderConfig(**config.output.encoder_options())
-    default_label = f"video encoding, default: {default.vcodec} {default.preset} crf {default.crf}"
-    for label, enc in ((default_label, default),
-                       ("video encoding, h264 veryfast crf 23", RGBEncoderConfig(vcodec="h264", crf=23,
-                                                                                 preset="veryfast")),
-                       ("video encoding, AV1 (LeRobot's default, libsvtav1 12 crf 30)", RGBEncoderConfig())):
-        results[label] = video_encoding(frames, int(fps), enc, config.output.encoder_threads, args.repeats)
+    results["image statistics (colour video)"] = median_timing(
+        repeat(lambda: image_statistics(frames), args.repeats), n)
+    kept = [frames[k] for k in np.flatnonzero(traj.keep)]
+    results["dataset writing (video already encoded)"] = dataset_writing(
+        kept, traj.action[traj.keep], int(fps), config, args.repeats)
+    default = config.output
+    for label, output in (
+        (f"video encoding, default: {default.vcodec} {default.preset} crf {default.crf}", default),
+        ("video encoding, h264 veryfast crf 23", OutputConfig(crf=23, preset="veryfast")),
+        ("video encoding, AV1 (LeRobot's default, libsvtav1 12 crf 30)",
+         OutputConfig(vcodec="libsvtav1", crf=None, preset=None)),
+    ):
+        results[label] = video_encoding(frames, int(fps), output, args.repeats)
+    results["video encoding, default, by LeRobot's streaming encoder (reference)"] = lerobot_video_encoding(
+        frames, int(fps), default, args.repeats)
 
     excluded = ("detection", "video encoding", "(reference)", "retarget() total", "hand selection")
     budget_rows = [k for k in results if not any(x in k for x in excluded)] + ["hand selection"]
