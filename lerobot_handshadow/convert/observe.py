@@ -40,9 +40,10 @@ class ObserveConfig:
 
     detect_workers: int = 1
     """Detector instances the converter runs in parallel (1 = one detector, strictly sequential).
-    MediaPipe uses about one core per instance and the writer process encodes on the other core, so 2
-    gains little (README, Performance); MediaPipe's VIDEO-mode tracking state also makes the landmarks
-    differ slightly after each chunk boundary."""
+    MediaPipe uses one core per instance, so 2 detect about 1.5× as fast on two cores, but each chunk
+    starts a fresh tracker, so the landmarks differ from the sequential track after chunk boundaries
+    (README, Performance: with ``chunk_frames: 150, warmup_frames: 30`` sub-pixel on the real video,
+    the same error against the ground truth on the rendered sample)."""
     chunk_frames: int = 60
     """Timeline frames per chunk handed to one detector (2 s at 30 fps)."""
     warmup_frames: int = 3
