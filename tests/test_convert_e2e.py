@@ -326,6 +326,24 @@ def test_a_folder_of_recordings_gives_one_episode_each(converted_dataset, tmp_pa
     assert meta.total_episodes == 2 and meta.total_frames == 2 * int(converted_dataset.trajectory.keep.sum())
 
 
+def test_the_cli_converts_with_progress_bars_and_exits_cleanly(converted_dataset, tmp_path: Path) -> None:
+    """The command a user runs, in its own interpreter: progress bars in both processes, and the
+    writer process's fast exit leaves nothing for the resource tracker to warn about."""
+    root = tmp_path / "cli"
+    cmd = [sys.executable, "-m", "lerobot_handshadow.convert", "--bag", str(converted_dataset.bag),
+           "--landmarks", str(converted_dataset.landmarks), "--repo-id", "t/cli", "--root", str(root)]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    proc = subprocess.run(cmd, env=env, stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "write gt.bag" in proc.stderr and "detect gt.bag" in proc.stderr  # both processes' bars
+    for problem in ("leaked", "Traceback", "Exception ignored"):
+        assert problem not in proc.stderr, proc.stderr[-3000:]
+    assert f"dataset written to {root}" in proc.stdout
+    _, action, _ = _table(root, "t/cli")
+    _, reference, _ = _table(converted_dataset.root, converted_dataset.repo_id)
+    np.testing.assert_array_equal(action, reference)
+
+
 def test_help_reads_well() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "lerobot_handshadow.convert", "--help"],

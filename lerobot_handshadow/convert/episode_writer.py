@@ -197,6 +197,9 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
     """Entry point of the writer process: LeRobot in one thread, videos in another, messages here."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it then closes us
     logging.basicConfig(level=log_level, format=LOG_FORMAT, datefmt="%H:%M:%S")
+    # tqdm's default lock is a multiprocessing semaphore, which the exit below would leave to the
+    # resource tracker (a "leaked semaphore" warning); the bars of this process need a thread lock.
+    tqdm.set_lock(threading.RLock())
     send_lock = threading.Lock()
 
     def report(*message: Any) -> None:
