@@ -14,6 +14,7 @@ Inputs are generated once into ``outputs/bench/`` and reused:
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import os
@@ -83,6 +84,28 @@ def write_json(name: str, payload: dict) -> Path:
     path = BENCH_DIR / f"{name}.json"
     path.write_text(json.dumps({"machine": machine_info(), **payload}, indent=2, default=float))
     return path
+
+
+def host_speed_ms(frames: int = 120) -> float:
+    """MediaPipe's ms/frame (one hand, VIDEO mode) on the rendered sample's first ``frames`` frames,
+    after 20 of warm-up: a yardstick of how fast the (shared) host is right now. 11.9 ms on this
+    project's VM in a quiet spell, 17–19 ms while other tenants loaded its host."""
+    from lerobot_handshadow.convert.bag_reader import open_recording
+    from lerobot_handshadow.convert.hands.mediapipe_detector import (
+        MediaPipeDetectorConfig,
+        MediaPipeHandDetector,
+    )
+
+    with open_recording(sample_bag(10.0)) as rec:
+        decoded = itertools.islice(rec.iter_frames(with_depth=False), frames + 20)
+        images = [(f.color_rgb, f.t_s) for f in decoded]
+    with MediaPipeHandDetector(MediaPipeDetectorConfig(num_hands=1)) as detector:
+        for rgb, t_s in images[:20]:
+            detector.detect(rgb, t_s)
+        start = time.perf_counter()
+        for rgb, t_s in images[20:]:
+            detector.detect(rgb, t_s)
+        return (time.perf_counter() - start) / (len(images) - 20) * 1e3
 
 
 @dataclass

@@ -33,6 +33,7 @@ import psutil
 from bench_common import (
     BENCH_DIR,
     REPO,
+    host_speed_ms,
     looped_bag,
     machine_info,
     machine_markdown,
@@ -122,6 +123,7 @@ def main() -> None:
     root = BENCH_DIR / "e2e_dataset"
     script = str(Path(__file__).resolve())
 
+    host_before = host_speed_ms()
     results = []
     for config_name in args.configs:
         overrides, workers = CONFIGS[config_name]
@@ -147,8 +149,11 @@ def main() -> None:
         results.append({"config": config_name, "config_yaml": overrides, "detect_workers": workers,
                         "recordings": per_bag, "marginal_fps": marginal})
     shutil.rmtree(root, ignore_errors=True)
+    host = {"before": host_before, "after": host_speed_ms()}
 
     print(machine_markdown(machine_info()))
+    print(f"Host speed: MediaPipe alone {host['before']:.1f} ms/frame before the runs, "
+          f"{host['after']:.1f} after (11.9 on this project's VM in a quiet spell).")
     rows = []
     for r in results:
         short, long = r["recordings"]["10 s"], r["recordings"]["40 s"]
@@ -167,7 +172,7 @@ def main() -> None:
                           "video/table frames"], rows))
     print(f"\nMedian of {args.repeats} runs. Target ≥ {TARGET_FPS:g} frames/s; paper ≈ {PAPER_FPS:.1f} "
           "frames/s (213 ms/frame).")
-    path = write_json(args.name, {"repeats": args.repeats, "results": results})
+    path = write_json(args.name, {"repeats": args.repeats, "host_mediapipe_ms": host, "results": results})
     print(f"written {path}")
 
 
