@@ -31,6 +31,7 @@ import logging
 import shutil
 import tempfile
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -66,8 +67,7 @@ from lerobot_handshadow.convert.video_encoder import (
     EncodedEpisode,
     FrameStats,
     VideoEncoder,
-    rgb_codec,
-    rgb_frame,
+    rgb_encoding,
 )
 from lerobot_handshadow.robot.ik import solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import load_chain
@@ -175,7 +175,7 @@ def retarget_stages(obs: HandObservations, config: ConvertConfig, fps: float, re
 def encode(frames: list[RGBDFrame], fps: int, output: OutputConfig, path: Path) -> tuple[Path, dict | None]:
     """The converter's encoder (with statistics) on the colour frames, into ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    encoder = VideoEncoder("observation.images.egocentric", path, fps, lambda: (rgb_codec(output), rgb_frame),
+    encoder = VideoEncoder("observation.images.egocentric", path, fps, partial(rgb_encoding, output),
                            FrameStats(3, 256), output.encoder_queue_frames)
     for f in frames:
         encoder.put(f.color_rgb)

@@ -3,6 +3,7 @@ finished video change nothing in the dataset."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +18,7 @@ from lerobot_handshadow.convert.video_encoder import (
     EncodedEpisode,
     FrameStats,
     VideoEncoder,
-    rgb_codec,
-    rgb_frame,
+    rgb_encoding,
 )
 
 
@@ -67,7 +67,7 @@ def _dataset(root: Path, frames: list[np.ndarray], actions: np.ndarray, ours: bo
     images = dict.fromkeys([key], np.broadcast_to(np.zeros(1, np.uint8), frames[0].shape))
     if ours:
         encoder = VideoEncoder(key, root.parent / f"{root.name}.mp4" / "video.mp4", 30,
-                               lambda: (rgb_codec(output), rgb_frame), FrameStats(3, 256), queue_frames=4)
+                               partial(rgb_encoding, output), FrameStats(3, 256), queue_frames=4)
         encoder.path.parent.mkdir()
         for frame in frames:
             encoder.put(frame)

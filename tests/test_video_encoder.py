@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from functools import partial
 from pathlib import Path
 
 import av
@@ -18,9 +19,9 @@ from lerobot_handshadow.convert.video_encoder import (
     STATS_QUANTILES,
     FrameStats,
     VideoEncoder,
-    lerobot_depth_codec,
+    lerobot_depth_encoding,
     rgb_codec,
-    rgb_frame,
+    rgb_encoding,
 )
 
 PRESETS = {"h264": [None, "veryfast"], "hevc": [None, "ultrafast"], "libsvtav1": [None, "10"]}
@@ -94,7 +95,7 @@ def test_rgb_video_and_statistics_equal_lerobots_streaming_encoder(tmp_path: Pat
         tmp_path, "observation.images.cam", frames,
         rgb_encoder=RGBEncoderConfig(**output.encoder_options()), encoder_threads=output.encoder_threads,
     )
-    path, stats = _ours(tmp_path, frames, lambda: (rgb_codec(output), rgb_frame), levels=256)
+    path, stats = _ours(tmp_path, frames, partial(rgb_encoding, output), levels=256)
     ours, theirs = _decoded(path), _decoded(lerobot_path)
     assert len(ours) == len(theirs) == 24
     for a, b in zip(ours, theirs, strict=True):
@@ -116,7 +117,7 @@ def test_depth_video_and_statistics_equal_lerobots_streaming_encoder(tmp_path: P
         tmp_path, "observation.images.cam_depth", frames,
         depth_encoder=depth_encoder_defaults(), encoder_threads=1,
     )
-    path, stats = _ours(tmp_path, frames, lambda: lerobot_depth_codec(1), levels=1 << 16)
+    path, stats = _ours(tmp_path, frames, partial(lerobot_depth_encoding, 1), levels=1 << 16)
     for a, b in zip(_decoded(path), _decoded(lerobot_path), strict=True):
         np.testing.assert_array_equal(a, b)
     _assert_stats_match(stats, lerobot_stats, level=1.0)
@@ -143,7 +144,7 @@ def test_statistics_are_exact_order_statistics() -> None:
 def test_a_codec_that_fails_to_open_is_reported_with_its_options(tmp_path: Path) -> None:
     output = OutputConfig(preset="no_such_preset")
     encoder = VideoEncoder(
-        "observation.images.cam", tmp_path / "v.mp4", 30, lambda: (rgb_codec(output), rgb_frame),
+        "observation.images.cam", tmp_path / "v.mp4", 30, partial(rgb_encoding, output),
         FrameStats(3, 256), queue_frames=2,
     )
     with pytest.raises(ConversionError, match=r"observation\.images\.cam with h264 .*no_such_preset"):
@@ -154,7 +155,7 @@ def test_a_codec_that_fails_to_open_is_reported_with_its_options(tmp_path: Path)
 
 def test_cancel_removes_the_file(tmp_path: Path) -> None:
     output = OutputConfig()
-    encoder = VideoEncoder("cam", tmp_path / "v.mp4", 30, lambda: (rgb_codec(output), rgb_frame),
+    encoder = VideoEncoder("cam", tmp_path / "v.mp4", 30, partial(rgb_encoding, output),
                            FrameStats(3, 256), queue_frames=2)
     for frame in _frames(3, 48, 64):
         encoder.put(frame)

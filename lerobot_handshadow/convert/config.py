@@ -64,9 +64,9 @@ class OutputConfig:
     vcodec: str = "h264"
     """Video codec: ``h264`` (default), ``libsvtav1`` (lerobot-record's AV1) or ``hevc``, the software
     encoders LeRobot configures. The converter encodes on one core while MediaPipe detects on the
-    other. On this project's benchmark x264 ``ultrafast`` at crf 26 costs 8.8 ms/frame for the PSNR
-    of LeRobot's AV1 (39.4 vs 40.1 dB) at 1.5× its bitrate; SVT-AV1 on one thread costs 25 ms/frame
-    and cannot keep pace with detection (README, Performance)."""
+    other. On this project's benchmark x264 ``ultrafast`` at crf 26 costs 2.8 ms/frame for the PSNR
+    of LeRobot's AV1 (39.4 vs 40.1 dB) at 1.5× its bitrate; SVT-AV1 on one thread costs 15.5 ms/frame,
+    as much as detection itself (README, Performance)."""
     crf: int | None = 26
     """Codec quality (lower = better, bigger files); ``None``: LeRobot's default (30)."""
     preset: str | None = "ultrafast"

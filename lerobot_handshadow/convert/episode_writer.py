@@ -38,13 +38,10 @@ from lerobot_handshadow.convert.errors import ConversionError
 from lerobot_handshadow.convert.frame_gate import Fate, FrameGate
 from lerobot_handshadow.convert.video_encoder import (
     EncodedEpisode,
-    FrameConverter,
     FrameStats,
-    VideoCodec,
     VideoEncoder,
-    lerobot_depth_codec,
-    rgb_codec,
-    rgb_frame,
+    lerobot_depth_encoding,
+    rgb_encoding,
 )
 
 logger = logging.getLogger(__name__)
@@ -337,15 +334,13 @@ def _encoder(key: str, image: np.ndarray, folder: Path, spec: DatasetSpec) -> Vi
     path = folder / key / "video.mp4"  # LeRobot moves the file, then removes its folder
     path.parent.mkdir(parents=True)
     output = spec.output
-    depth = image.dtype == np.uint16  # camera_images: depth in mm, colour as uint8
-    codec = partial(lerobot_depth_codec, output.encoder_threads) if depth else partial(_rgb_codec, output)
+    if image.dtype == np.uint16:  # camera_images: depth in mm, colour as uint8
+        codec = partial(lerobot_depth_encoding, output.encoder_threads)
+    else:
+        codec = partial(rgb_encoding, output)
     levels = 1 << (8 * image.dtype.itemsize)
     stats = FrameStats(channels=image.shape[2], levels=levels)
     return VideoEncoder(key, path, spec.fps, codec, stats, output.encoder_queue_frames)
-
-
-def _rgb_codec(output: OutputConfig) -> tuple[VideoCodec, FrameConverter]:
-    return rgb_codec(output), rgb_frame
 
 
 class _DatasetWriter:

@@ -54,19 +54,16 @@ class VideoCodec:
 def rgb_codec(output: OutputConfig) -> VideoCodec:
     """The codec of ``output`` with the options LeRobot's ``RGBEncoderConfig(**output.encoder_options())
     .get_codec_options(output.encoder_threads)`` gives it (the tests check they are equal)."""
-    options = {"g": str(output.gop)}
     crf = LEROBOT_DEFAULT_CRF if output.crf is None else output.crf
+    options = {"g": str(output.gop), "crf": str(crf)}
     preset = output.preset
     if output.vcodec == "libsvtav1":
-        preset = str(LEROBOT_SVTAV1_DEFAULT_PRESET) if preset is None else preset
-        options["crf"] = str(crf)
-        options["preset"] = preset
+        options["preset"] = str(LEROBOT_SVTAV1_DEFAULT_PRESET) if preset is None else preset
         svtav1_params = [f"fast-decode={LEROBOT_FAST_DECODE}"]
         if output.encoder_threads is not None:
             svtav1_params.append(f"lp={output.encoder_threads}")
         options["svtav1-params"] = ":".join(svtav1_params)
     else:  # h264, hevc
-        options["crf"] = str(crf)
         if preset is not None:
             options["preset"] = preset
         if output.encoder_threads is not None:
@@ -79,7 +76,13 @@ def rgb_frame(image_hwc: np.ndarray) -> av.VideoFrame:
     return av.VideoFrame.from_ndarray(np.ascontiguousarray(image_hwc), format="rgb24")
 
 
-def lerobot_depth_codec(encoder_threads: int | None) -> tuple[VideoCodec, FrameConverter]:
+def rgb_encoding(output: OutputConfig) -> tuple[VideoCodec, FrameConverter]:
+    """The colour videos' codec (:func:`rgb_codec`) and frame converter, as :class:`VideoEncoder`
+    takes them."""
+    return rgb_codec(output), rgb_frame
+
+
+def lerobot_depth_encoding(encoder_threads: int | None) -> tuple[VideoCodec, FrameConverter]:
     """LeRobot's default depth encoder and its 12-bit depth quantiser (imports LeRobot and torch)."""
     from lerobot.configs.video import depth_encoder_defaults
     from lerobot.datasets.depth_utils import quantize_depth
