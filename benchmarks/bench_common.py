@@ -4,8 +4,9 @@ Inputs are generated once into ``outputs/bench/`` and reused:
 
 * ``sample_<N>s.bag`` (+ ``.truth.npz``): the built-in rendered pick-and-place with ground truth
   (:func:`lerobot_handshadow.convert.sample.write_sample_recording`; rendering ≈ 0.3–0.5 s/frame);
-* ``looped_<N>s.bag``: a long recording made by playing a rendered sample's frames forwards and
-  backwards (no re-rendering), for memory against recording length;
+* ``looped_<N>s.bag``: a long recording repeating the rendered sample's frames (it ends in the pose
+  it starts in; no re-rendering), for memory against recording length;
+* ``video_pingpong_<N>s.bag``: the real-video bag below played forwards and backwards;
 * ``video_640x480.bag``: the real hand video ``human_hand_video.mp4`` (centre-cropped to 4:3, 640×480)
   with a constructed depth image: the table plane of the ``paper_stand`` camera, and inside the
   hand's silhouette (convex hull of MediaPipe's landmarks, grown by a margin) the plane
@@ -156,6 +157,29 @@ def looped_bag(duration_s: float, source_s: float = 10.0) -> Path:
                     writer.add_depth(k / fps, frame.depth_raw)
                     writer.add_color(k / fps, frame.color_rgb)
                     k += 1
+    partial.rename(path)
+    return path
+
+
+def pingpong_video_bag(duration_s: float) -> Path:
+    """A ``duration_s`` recording of the real hand video bag (:func:`video_bag`) played forwards,
+    backwards, forwards …: no jump at the turns, so a tracker sees a continuous hand throughout.
+    Built once, holding the source's frames in memory (≈ 1 GB)."""
+    path = BENCH_DIR / f"video_pingpong_{duration_s:g}s.bag"
+    if path.is_file():
+        return path
+    partial = path.with_suffix(".partial")
+    partial.unlink(missing_ok=True)
+    with open_recording(video_bag()) as rec:
+        fps = rec.color_fps
+        frames = [(f.color_rgb, f.depth_raw) for f in rec.iter_frames(with_depth=True, align=False)]
+        cycle = [*range(len(frames)), *range(len(frames) - 2, 0, -1)]
+        with RealSenseBagWriter(partial, rec.color_intrinsics, rec.depth_intrinsics, rec.depth_to_color,
+                                rec.depth_units_m, color_fps=fps, depth_fps=fps) as writer:
+            for k, source in zip(range(round(duration_s * fps) + 1), itertools.cycle(cycle)):
+                color_rgb, depth_raw = frames[source]
+                writer.add_depth(k / fps, depth_raw)
+                writer.add_color(k / fps, color_rgb)
     partial.rename(path)
     return path
 

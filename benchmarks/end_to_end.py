@@ -1,30 +1,33 @@
 """End-to-end converter speed (frames/s) and peak memory against recording length.
 
-Each run is a child process (``end_to_end.py --child BAG ROOT CONFIG.yaml WORKERS``) doing what
+Each run is a child process (``end_to_end.py --child BAG ROOT CONFIG.yaml``) doing what
 ``python -m lerobot_handshadow.convert --bag BAG --repo-id bench/e2e --root ROOT --overwrite
---config CONFIG.yaml`` does (``convert_recordings``), with ``ObserveConfig(detect_workers=WORKERS)``.
+--config CONFIG.yaml`` does (``convert_recordings``).
 Wall time and CPU time (user + system of the converter and its writer process, from ``os.wait4``)
 are measured; peak memory is the largest sum of the resident sizes of the converter's process
-tree, sampled every 50 ms. Recordings: the rendered 10 s sample (301 frames) and a 40 s recording
-looping its frames (1201 frames), both 640×480 RGB-D at 30 fps. frames/s counts every second from
-the command's start (interpreter, imports, dataset creation and finalising included); the
-*marginal* rate (1201 − 301 frames) / (t_40s − t_10s) is the speed on a longer recording with those
-fixed costs removed. Each output dataset is checked: its video must hold as many frames as its table.
+tree, sampled every 50 ms. Two pairs of recordings, all 640×480 RGB-D at 30 fps: the real hand
+video with constructed depth (20.7 s, 621 frames) and 40 s of it played forwards and backwards
+(1201 frames); the rendered 10 s sample (301 frames) and 40 s looping its frames (1201 frames).
+frames/s counts every second from the command's start (interpreter, imports, dataset creation and
+finalising included); the *marginal* rate (frames_long − frames_short) / (t_long − t_short) is the
+speed on a longer recording with those fixed costs removed. Each output dataset is checked: its
+video must hold as many frames as its table.
 
-    .venv/bin/python benchmarks/end_to_end.py [--repeats 3] [--configs default av1]
+    .venv/bin/python benchmarks/end_to_end.py [--repeats 3] [--configs default ...] [--recordings real]
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import json
 import os
 import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import av
@@ -38,22 +41,28 @@ from bench_common import (
     machine_info,
     machine_markdown,
     markdown_table,
+    pingpong_video_bag,
     sample_bag,
+    video_bag,
     write_json,
 )
 
 from lerobot_handshadow.convert.bag_reader import open_recording
 
-CONFIGS: dict[str, tuple[str, int]] = {
-    "default (h264 ultrafast crf 26)": ("", 1),
-    "writer niceness 0": ("output: {writer_niceness: 0}\n", 1),
-    "h264 veryfast crf 23": ("output: {preset: veryfast, crf: 23}\n", 1),
-    "AV1 (LeRobot's codec, 1 thread)": ("output: {vcodec: libsvtav1, preset: null, crf: null}\n", 1),
-    "num_hands: 2": ("detector: {num_hands: 2}\n", 1),
-    "2 detectors": ("", 2),
-    "2 detectors, 150-frame chunks": ("observe: {chunk_frames: 150, warmup_frames: 30}\n", 2),
+CONFIGS: dict[str, str] = {
+    "default (2 detectors, h264 ultrafast crf 26)": "",
+    "1 detector": "observe: {detect_workers: 1}\n",
+    "writer niceness 0": "output: {writer_niceness: 0}\n",
+    "h264 veryfast crf 23": "output: {preset: veryfast, crf: 23}\n",
+    "AV1 (LeRobot's codec, 1 thread)": "output: {vcodec: libsvtav1, preset: null, crf: null}\n",
+    "num_hands: 2": "detector: {num_hands: 2}\n",
 }
-"""Per benchmarked configuration: YAML overrides of ``ConvertConfig`` and detector workers."""
+"""Per benchmarked configuration: YAML overrides of ``ConvertConfig``."""
+RECORDINGS: dict[str, dict[str, Callable[[], Path]]] = {
+    "real": {"20.7 s": video_bag, "40 s": partial(pingpong_video_bag, 40.0)},
+    "rendered": {"10 s": partial(sample_bag, 10.0), "40 s": partial(looped_bag, 40.0)},
+}
+"""Per recording kind: its short and long recording (built on first use)."""
 TARGET_FPS = 60.0
 """Issue 8: ≥ 60 frames/s end to end for 640×480 RGB-D at 30 fps (twice real time)."""
 PAPER_FPS = 1000.0 / 213.0
@@ -83,13 +92,12 @@ def run_child(args: list[str]) -> dict[str, float]:
     return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": peak_rss / 2**20}
 
 
-def child(bag: str, root: str, config_yaml: str, workers: str) -> None:
+def child(bag: str, root: str, config_yaml: str) -> None:
     """One conversion, as the CLI does it (``--child``); ``config_yaml`` "" = defaults."""
     from lerobot_handshadow.convert.config import load_config
     from lerobot_handshadow.convert.pipeline import convert_recordings
 
     config = load_config(config_yaml or None)
-    config.observe = dataclasses.replace(config.observe, detect_workers=int(workers))
     convert_recordings([Path(bag)], "bench/e2e", Path(root), config, overwrite=True, progress=False)
 
 
@@ -106,18 +114,20 @@ def video_frames_in(root: Path) -> tuple[int, int]:
 
 def main() -> None:
     if sys.argv[1:2] == ["--child"]:
-        child(*sys.argv[2:6])
+        child(*sys.argv[2:5])
         return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="runs per configuration and recording")
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
+    parser.add_argument("--recordings", nargs="+", default=list(RECORDINGS), choices=list(RECORDINGS))
     parser.add_argument("--name", default="end_to_end", help="JSON file name in outputs/bench/")
     args = parser.parse_args()
-    bags = {"10 s": sample_bag(10.0), "40 s": looped_bag(40.0)}
+    bags = {kind: {name: build() for name, build in RECORDINGS[kind].items()} for kind in args.recordings}
     n_frames = {}
-    for name, bag in bags.items():
-        with open_recording(bag) as rec:
-            n_frames[name] = int(rec.duration_s * rec.color_fps) + 1
+    for pair in bags.values():
+        for bag in pair.values():
+            with open_recording(bag) as rec:
+                n_frames[bag] = int(rec.duration_s * rec.color_fps) + 1
     config_dir = BENCH_DIR / "configs"
     config_dir.mkdir(parents=True, exist_ok=True)
     root = BENCH_DIR / "e2e_dataset"
@@ -126,28 +136,29 @@ def main() -> None:
     host_before = host_speed_ms()
     results = []
     for config_name in args.configs:
-        overrides, workers = CONFIGS[config_name]
+        overrides = CONFIGS[config_name]
         config_path = ""
         if overrides:
             path = config_dir / f"{''.join(c for c in config_name if c.isalnum())}.yaml"
             path.write_text(overrides)
             config_path = str(path)
-        per_bag = {}
-        for bag_name, bag in bags.items():
-            cli = [script, "--child", str(bag), str(root), config_path, str(workers)]
-            runs = [run_child(cli) for _ in range(args.repeats)]
-            table_frames, video_frames = video_frames_in(root)
-            per_bag[bag_name] = {
-                "frames": n_frames[bag_name], "runs": runs,
-                "wall_s": float(np.median([r["wall_s"] for r in runs])),
-                "cpu_s": float(np.median([r["cpu_s"] for r in runs])),
-                "peak_rss_mb": float(np.median([r["peak_rss_mb"] for r in runs])),
-                "dataset_frames": table_frames, "video_frames": video_frames,
-            }
-        short, long = per_bag["10 s"], per_bag["40 s"]
-        marginal = (long["frames"] - short["frames"]) / max(long["wall_s"] - short["wall_s"], 1e-9)
-        results.append({"config": config_name, "config_yaml": overrides, "detect_workers": workers,
-                        "recordings": per_bag, "marginal_fps": marginal})
+        for kind, pair in bags.items():
+            per_bag = {}
+            for bag_name, bag in pair.items():
+                cli = [script, "--child", str(bag), str(root), config_path]
+                runs = [run_child(cli) for _ in range(args.repeats)]
+                table_frames, video_frames = video_frames_in(root)
+                per_bag[bag_name] = {
+                    "bag": bag.name, "frames": n_frames[bag], "runs": runs,
+                    "wall_s": float(np.median([r["wall_s"] for r in runs])),
+                    "cpu_s": float(np.median([r["cpu_s"] for r in runs])),
+                    "peak_rss_mb": float(np.median([r["peak_rss_mb"] for r in runs])),
+                    "dataset_frames": table_frames, "video_frames": video_frames,
+                }
+            short, long = per_bag.values()
+            marginal = (long["frames"] - short["frames"]) / max(long["wall_s"] - short["wall_s"], 1e-9)
+            results.append({"config": config_name, "config_yaml": overrides, "recordings": kind,
+                            "runs": per_bag, "marginal_fps": marginal})
     shutil.rmtree(root, ignore_errors=True)
     host = {"before": host_before, "after": host_speed_ms()}
 
@@ -156,19 +167,19 @@ def main() -> None:
           f"{host['after']:.1f} after (11.9 on this project's VM in a quiet spell).")
     rows = []
     for r in results:
-        short, long = r["recordings"]["10 s"], r["recordings"]["40 s"]
+        (short_name, short), (long_name, long) = r["runs"].items()
         rows.append([
-            r["config"],
-            f"{short['frames'] / short['wall_s']:.1f} ({short['wall_s']:.1f} s)",
-            f"{long['frames'] / long['wall_s']:.1f} ({long['wall_s']:.1f} s)",
+            r["config"], r["recordings"],
+            f"{short_name}: {short['frames'] / short['wall_s']:.1f} ({short['wall_s']:.1f} s)",
+            f"{long_name}: {long['frames'] / long['wall_s']:.1f} ({long['wall_s']:.1f} s)",
             f"**{r['marginal_fps']:.1f}**",
             f"{long['cpu_s'] / long['wall_s']:.2f}",
             f"{short['peak_rss_mb']:.0f} / {long['peak_rss_mb']:.0f}",
             f"{short['video_frames']}/{short['dataset_frames']}, "
             f"{long['video_frames']}/{long['dataset_frames']}",
         ])
-    print(markdown_table(["configuration", "10 s: frames/s (wall)", "40 s: frames/s (wall)",
-                          "marginal frames/s", "cores used (40 s)", "peak RSS MB 10 s / 40 s",
+    print(markdown_table(["configuration", "recordings", "short: frames/s (wall)", "long: frames/s (wall)",
+                          "marginal frames/s", "cores used (long)", "peak RSS MB short / long",
                           "video/table frames"], rows))
     print(f"\nMedian of {args.repeats} runs. Target ≥ {TARGET_FPS:g} frames/s; paper ≈ {PAPER_FPS:.1f} "
           "frames/s (213 ms/frame).")

@@ -1,12 +1,12 @@
 """Pass 1 with one vs several MediaPipe detectors: speed and agreement of the observations.
 
 Runs ``observe_hand`` (decode, detection, selection, window alignment, deprojection) over a
-recording with ``detect_workers`` = 1 (strictly sequential) and 2 (interleaved chunks,
-``ObserveConfig``) for several chunk / warm-up lengths, ``--repeats`` times each, and compares each
-parallel track with the sequential one frame by frame: frames whose detection differs, and the
-pixel / 3-D differences of the followed hand where both found it. On the rendered sample it also
-gives the landmarks' distance to the rendered skeleton (ground truth). Recordings: the rendered
-10 s sample and the real hand video with constructed depth.
+recording with ``detect_workers`` = 1 (strictly sequential) and 2 (interleaved chunks, stitched
+where the trackers agree, ``ObserveConfig``) for several chunk lengths and hand-off tolerances,
+``--repeats`` times each, and compares each parallel track with the sequential one frame by frame:
+frames whose detection differs, and the pixel / 3-D differences of the followed hand where both
+found it. On the rendered sample it also gives the landmarks' distance to the rendered skeleton
+(ground truth). Recordings: the rendered 10 s sample and the real hand video with constructed depth.
 
     .venv/bin/python benchmarks/parallel_detect.py [--repeats 2]
 """
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 from pathlib import Path
 
 import numpy as np
@@ -36,10 +37,11 @@ from lerobot_handshadow.convert.observe import HandObservations, ObserveConfig, 
 from lerobot_handshadow.convert.sample import truth_path
 
 LAYOUTS = {
-    "1 detector (default)": ObserveConfig(),
-    "2 detectors, 60-frame chunks, 3 warm-up": ObserveConfig(detect_workers=2),
-    "2 detectors, 150-frame chunks, 30 warm-up": ObserveConfig(detect_workers=2, chunk_frames=150,
-                                                               warmup_frames=30),
+    "1 detector (sequential)": ObserveConfig(detect_workers=1),
+    "2 detectors (default: 60-frame chunks, 8 warm-up, 1 px hand-off)": ObserveConfig(),
+    "2 detectors, 2 px hand-off": ObserveConfig(handoff_tolerance_px=2.0),
+    "2 detectors, 90-frame chunks": ObserveConfig(chunk_frames=90),
+    "2 detectors, hand-off unchecked (tolerance ∞)": ObserveConfig(handoff_tolerance_px=math.inf),
 }
 """Pass-1 layouts compared; the first is the reference."""
 
@@ -97,6 +99,10 @@ def main() -> None:
             cpu = float(np.median([t.cpu_s for t in timings]))
             result: dict[str, float] = {"frames": n, "wall_s": wall, "cpu_s": cpu,
                                         "detected": int(obs.detected.sum())}
+            seams = "—"
+            if obs.chunks is not None:
+                result.update(handoffs=obs.chunks.handoffs, continued=obs.chunks.continued)
+                seams = f"{obs.chunks.handoffs} / {obs.chunks.continued}"
             if name == "synthetic":
                 result.update(truth_error(obs, bag))
             if reference is None:
@@ -110,11 +116,12 @@ def main() -> None:
             truth = (f"{result['uv_error_px_median']:.2f} px / {result['p_cam_error_mm_median']:.1f} mm"
                      if name == "synthetic" else "—")
             out[name][label] = result
-            rows.append([name, label, f"{n / wall:.1f}", f"{cpu / n * 1e3:.1f}", str(result["detected"]),
-                         truth, diff])
+            rows.append([name, label, f"{n / wall:.1f}", f"{cpu / n * 1e3:.1f}", seams,
+                         str(result["detected"]), truth, diff])
     print(machine_markdown(machine_info()) + "\n")
-    print(markdown_table(["recording", "pass 1", "frames/s", "CPU ms/frame", "frames with hand",
-                          "error vs truth (median)", "difference to 1 detector"], rows))
+    header = ["recording", "pass 1", "frames/s", "CPU ms/frame", "seams handed over / re-detected",
+              "frames with hand", "error vs truth (median)", "difference to 1 detector"]
+    print(markdown_table(header, rows))
     print(f"\nMedian of {args.repeats} runs.\nwritten {write_json('parallel_detect', out)}")
 
 

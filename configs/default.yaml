@@ -109,9 +109,10 @@ landmark_smoothing:
   one_euro_min_cutoff_hz: 1.0
 observe:
   chunk_frames: 60
-  detect_workers: 1
+  detect_workers: 2
+  handoff_tolerance_px: 1.0
   prefetch_frames: 8
-  warmup_frames: 3
+  warmup_frames: 8
 output:
   camera_key: egocentric
   crf: 26

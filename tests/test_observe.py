@@ -29,6 +29,9 @@ def _observe(converted_dataset, workers: int):
 def test_parallel_detectors_give_the_sequential_result_in_order(converted_dataset) -> None:
     one, three = _observe(converted_dataset, 1), _observe(converted_dataset, 3)
     np.testing.assert_array_equal(three.t_s, one.t_s)
+    # a replay file does not track, so every chunk's track agrees with the one before and takes over
+    assert one.chunks is None and three.chunks is not None
+    assert three.chunks.handoffs == three.chunks.chunks - 1 > 0 and three.chunks.continued == 0
     assert np.all(np.diff(three.t_s) > 0)
     np.testing.assert_array_equal(three.detected, one.detected)
     np.testing.assert_allclose(three.p_cam_m, one.p_cam_m, equal_nan=True)
