@@ -1,8 +1,10 @@
 """EpisodeWriter against the real LeRobot: skipping the no-op image embedding and handing LeRobot a
-finished video change nothing in the dataset."""
+finished video change nothing in the dataset; the writer process started early (warm) is used once."""
 
 from __future__ import annotations
 
+import json
+import multiprocessing
 from functools import partial
 from pathlib import Path
 
@@ -13,13 +15,14 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_handshadow.convert.config import OutputConfig
 from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, dataset_features
-from lerobot_handshadow.convert.episode_writer import without_image_embedding
+from lerobot_handshadow.convert.episode_writer import DatasetSpec, EpisodeWriter, without_image_embedding
 from lerobot_handshadow.convert.video_encoder import (
     EncodedEpisode,
     FrameStats,
     VideoEncoder,
     rgb_encoding,
 )
+from lerobot_handshadow.convert.writer_process import take_warm, warm_writer
 
 
 def _episode_table(root: Path, skip_embedding: bool) -> object:
@@ -102,3 +105,36 @@ def test_a_finished_video_makes_the_dataset_lerobots_encoder_makes(tmp_path: Pat
         np.testing.assert_allclose(value, theirs.meta.stats[key][stat], atol=tolerance, err_msg=stat)
     for t in (0, 7, 19):
         np.testing.assert_array_equal(ours[t][key].numpy(), theirs[t][key].numpy())
+
+
+def _writer_children() -> list[multiprocessing.Process]:
+    return [p for p in multiprocessing.active_children() if p.name == "handshadow-writer"]
+
+
+def test_a_warm_writer_goes_to_one_writer_with_its_settings_and_an_unused_one_is_stopped() -> None:
+    with warm_writer(progress=False):
+        (child,) = _writer_children()  # started before any dataset is known
+        assert take_warm(progress=True) is None  # other settings: a writer would start its own
+        warm = take_warm(progress=False)
+        assert warm is not None and warm.process is child and child.is_alive()
+        assert take_warm(progress=False) is None  # taken once
+        warm.stop()
+        assert not child.is_alive()
+    with warm_writer(progress=False):
+        (child,) = _writer_children()
+    assert not child.is_alive() and _writer_children() == []  # never taken: stopped with the block
+
+
+def test_a_writer_given_the_warm_process_writes_the_dataset(tmp_path: Path) -> None:
+    output = OutputConfig()
+    spec = DatasetSpec("t/warm", tmp_path / "ds", tmp_path, 30, 48, 64, output, "t")
+    with warm_writer(progress=False):
+        (warm,) = _writer_children()
+        writer = EpisodeWriter(spec, progress=False)
+        assert take_warm(progress=False) is None  # the writer took it
+        writer.wait_created()
+        writer.close()
+    assert warm.exitcode == 0
+    info = json.loads((tmp_path / "ds" / "meta" / "info.json").read_text())
+    assert info["robot_type"] == ROBOT_TYPE and info["fps"] == 30
+    assert info["features"]["observation.images.egocentric"]["shape"] == [48, 64, 3]

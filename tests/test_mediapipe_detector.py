@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from lerobot_handshadow.convert.filters import SmoothingConfig, estimate_lag_frames, smooth
+from lerobot_handshadow.convert.hand_model import ensure_hand_model
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import track_hand
@@ -80,6 +81,17 @@ def test_bad_input_is_rejected_with_a_clear_message(hand_model_path: Path) -> No
         MediaPipeHandDetector(MediaPipeDetectorConfig(model_path="/nonexistent/hand_landmarker.task"))
     with pytest.raises(ValueError, match="min_tracking_confidence"):
         MediaPipeDetectorConfig(min_tracking_confidence=1.5)
+
+
+def test_a_corrupt_bundle_fails_to_load_with_the_error_that_makes_the_cache_be_replaced(
+    hand_model_path: Path, tmp_path: Path
+) -> None:
+    corrupt = tmp_path / "hand_landmarker.task"
+    corrupt.write_bytes(hand_model_path.read_bytes()[:100_000])  # a download cut short
+    assert ensure_hand_model(corrupt, check_cached=False) == corrupt  # not loaded: the detector checks it
+    # The detector re-provisions its cached bundle on this error (a bundle of your own is not replaced).
+    with pytest.raises(RuntimeError):
+        MediaPipeHandDetector(MediaPipeDetectorConfig(model_path=str(corrupt)))
 
 
 @pytest.fixture(scope="module")

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import tempfile
 from pathlib import Path
 
-from lerobot_handshadow.convert.bag_reader import RecordingError
+from lerobot_handshadow.convert.writer_process import warm_writer
 
 logger = logging.getLogger("lerobot_handshadow.convert")
 
@@ -89,6 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def collect_bags(paths: list[Path]) -> list[Path]:
     """Expand folders into their ``*.bag`` files (sorted); every path must exist."""
+    from lerobot_handshadow.convert.bag_reader import RecordingError
+
     bags: list[Path] = []
     for path in paths:
         if path.is_dir():
@@ -114,7 +117,12 @@ def main(argv: list[str] | None = None) -> int:
         build_parser().error("give --bag PATH (one or more) or --sample")
     if args.landmarks and (args.sample or len(args.bag) != 1):
         build_parser().error("--landmarks goes with exactly one --bag recording")
+    with warm_writer(progress=not args.no_progress):  # the writer's LeRobot import overlaps all below
+        return _convert(args)
 
+
+def _convert(args: argparse.Namespace) -> int:
+    """The conversion ``main`` asked for; the exit code."""
     import draccus
 
     from lerobot_handshadow.convert.config import load_config
@@ -174,4 +182,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    # All written, joined and printed: skip the interpreter's teardown (≈ 0.2 s with MediaPipe loaded).
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -8,13 +8,16 @@ decides from pass 1's accepted frames (one small message per accepted frame).
 :meth:`EpisodeWriter.save` sends the actions; the child then adds the episode's rows to LeRobot and
 hands it the finished videos (:class:`EncodedEpisode`). LeRobot calls run in one thread of the
 child, episode videos in another, each in the order sent.
+
+The process is started before its dataset is known and imports LeRobot at once; the command line
+starts it before its own imports (:mod:`writer_process`), so that this import, the converter's longest
+fixed cost, overlaps everything else.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing
 import os
 import signal
 import sys
@@ -26,7 +29,7 @@ from dataclasses import dataclass
 from functools import partial
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 from tqdm import tqdm
@@ -36,13 +39,10 @@ from lerobot_handshadow.convert.config import OutputConfig
 from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, SimView, camera_images, dataset_features
 from lerobot_handshadow.convert.errors import ConversionError
 from lerobot_handshadow.convert.frame_gate import Fate, FrameGate
-from lerobot_handshadow.convert.video_encoder import (
-    EncodedEpisode,
-    FrameStats,
-    VideoEncoder,
-    lerobot_depth_encoding,
-    rgb_encoding,
-)
+from lerobot_handshadow.convert.writer_process import WriterProcess, take_warm
+
+if TYPE_CHECKING:
+    from lerobot_handshadow.convert.video_encoder import VideoEncoder
 
 logger = logging.getLogger(__name__)
 
@@ -80,23 +80,19 @@ class EpisodeVideos:
 
 
 class EpisodeWriter:
-    """Parent-side handle of the writer process; every call only sends it work, in order."""
+    """Parent-side handle of the writer process; every call only sends it work, in order.
+
+    Takes the process started by an enclosing :func:`~writer_process.warm_writer` if there is one,
+    else starts one.
+    """
 
     def __init__(self, spec: DatasetSpec, progress: bool = True) -> None:
-        context = multiprocessing.get_context("spawn")  # no fork of a process running threads
-        self._conn, child_conn = context.Pipe()
-        log_level = logging.getLogger().getEffectiveLevel()
-        self._process = context.Process(
-            target=_child_main,
-            args=(child_conn, spec, progress, log_level),
-            name="handshadow-writer",
-            daemon=True,
-        )
-        self._process.start()
-        child_conn.close()
+        process = take_warm(progress) or WriterProcess(progress)
+        self._conn, self._process = process.conn, process.process
         self._error: str | None = None
         self._created = False
         self._closed = False
+        self._send("spec", spec)
 
     def stream(
         self,
@@ -142,10 +138,10 @@ class EpisodeWriter:
     def wait_created(self) -> None:
         """Block until LeRobot has created the dataset folder (``DatasetSpec.root``), so that other
         files may be written into it while the writer works on."""
+        self.check()  # reads every message already sent, "created" too
         while not self._created:
+            self._conn.poll(0.1)  # until the next message (or 0.1 s, to notice a dead child)
             self.check()
-            if self._conn.poll(0.1):
-                self._receive()
 
     def close(self, failed: bool = False) -> None:
         """Wait for all work sent and finalise the dataset. With ``failed``, discard the open
@@ -190,8 +186,12 @@ class EpisodeWriter:
 # -- the writer process -------------------------------------------------------------------------
 
 
-def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: int) -> None:
-    """Entry point of the writer process: LeRobot in one thread, videos in another, messages here."""
+def child_main(conn: Connection, progress: bool, log_level: int) -> None:
+    """Entry point of the writer process: LeRobot in one thread, videos in another, messages here.
+
+    The first message is ``("spec", DatasetSpec)``; a parent that closes the pipe before sending it
+    ends the process, which has written nothing.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it then closes us
     logging.basicConfig(level=log_level, format=LOG_FORMAT, datefmt="%H:%M:%S")
     # tqdm's default lock is a multiprocessing semaphore, which the exit below would leave to the
@@ -203,13 +203,7 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
         with send_lock:
             conn.send(message)
 
-    writer = _DatasetWriter(spec)
     work = ThreadPoolExecutor(1, thread_name_prefix="handshadow-dataset")
-    # Videos (and the encoder threads they start) yield to detection; importing LeRobot does not,
-    # since on a short recording it is the last thing to finish.
-    streams = ThreadPoolExecutor(
-        1, thread_name_prefix="handshadow-video", initializer=os.nice, initargs=(spec.output.writer_niceness,)
-    )
     failed: list[bool] = []
 
     def run(step: Callable[..., Any], *args: Any) -> Any:
@@ -224,6 +218,21 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
             report("error", str(err) if own else f"{type(err).__name__}: {err}")
             return None
 
+    work.submit(run, _import_lerobot)  # before the dataset is known: the longest step of all
+    try:
+        kind, *args = conn.recv()
+    except EOFError:
+        kind, args = "stop", []
+    if kind != "spec":  # never given a dataset: nothing to write, nothing to wait for
+        conn.close()
+        _exit_now()
+    (spec,) = args
+    writer = _DatasetWriter(spec)
+    # Videos (and the encoder threads they start) yield to detection; importing LeRobot does not,
+    # since on a short recording it is the last thing to finish.
+    streams = ThreadPoolExecutor(
+        1, thread_name_prefix="handshadow-video", initializer=os.nice, initargs=(spec.output.writer_niceness,)
+    )
     work.submit(run, writer.create)
     work.submit(run, report, "created")
     gate: FrameGate | None = None
@@ -263,11 +272,22 @@ def _child_main(conn: Connection, spec: DatasetSpec, progress: bool, log_level: 
         with contextlib.suppress(OSError):
             report("closed")
         conn.close()
-    # All written and reported: skip the interpreter's teardown (≈ 1 s with torch loaded).
+    _exit_now()  # all written and reported
+
+
+def _exit_now() -> NoReturn:
+    """End the writer process without the interpreter's teardown (≈ 1 s with torch loaded)."""
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)
+
+
+def _import_lerobot() -> None:
+    started = time.perf_counter()
+    import lerobot.datasets.lerobot_dataset  # noqa: F401  (what _DatasetWriter.create needs)
+
+    logger.debug("LeRobot imported in %.1f s", time.perf_counter() - started)
 
 
 def _stream_videos(
@@ -331,6 +351,14 @@ def _stream_videos(
 
 def _encoder(key: str, image: np.ndarray, folder: Path, spec: DatasetSpec) -> VideoEncoder:
     """The encoder of video feature ``key``, whose first frame is ``image``."""
+    # PyAV only here: the parent process, which imports this module too, never encodes.
+    from lerobot_handshadow.convert.video_encoder import (
+        FrameStats,
+        VideoEncoder,
+        lerobot_depth_encoding,
+        rgb_encoding,
+    )
+
     path = folder / key / "video.mp4"  # LeRobot moves the file, then removes its folder
     path.parent.mkdir(parents=True)
     output = spec.output
@@ -368,7 +396,7 @@ class _DatasetWriter:
             streaming_encoding=True,  # save_episode takes finished videos (EncodedEpisode)
             encoder_threads=output.encoder_threads,
         )
-        logger.debug("LeRobot imported and the dataset created in %.1f s", time.perf_counter() - started)
+        logger.debug("dataset created in %.2f s", time.perf_counter() - started)
 
     def save(self, episode: Future[EpisodeVideos | None], action: np.ndarray, kept: np.ndarray) -> None:
         videos = episode.result()
@@ -385,6 +413,8 @@ class _DatasetWriter:
             raise ConversionError(
                 "this LeRobot version takes no finished videos (no writer._streaming_encoder)"
             )
+        from lerobot_handshadow.convert.video_encoder import EncodedEpisode
+
         writer._streaming_encoder = EncodedEpisode(videos.videos, len(kept))
         state = np.vstack([action[:1], action[:-1]])  # the follower's position when the action was sent
         for action_t, state_t in zip(action, state, strict=True):

@@ -14,7 +14,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import urllib.request
 import zipfile
 from pathlib import Path
 
@@ -53,6 +52,8 @@ def check_bundle(path: Path) -> None:
 
 
 def _download_official(dest: Path, timeout_s: float) -> None:
+    import urllib.request  # 20 ms, only when provisioning
+
     with urllib.request.urlopen(OFFICIAL_URL, timeout=timeout_s) as response:
         dest.write_bytes(response.read())
 
@@ -68,10 +69,19 @@ def _build_from_registry(dest: Path) -> None:
                 out.writestr(member, src.read(source))
 
 
-def ensure_hand_model(path: Path | None = None, allow_network: bool = True, timeout_s: float = 10.0) -> Path:
-    """Return a path to a loadable ``hand_landmarker.task``, provisioning it if needed."""
+def ensure_hand_model(
+    path: Path | None = None, allow_network: bool = True, timeout_s: float = 10.0, check_cached: bool = True
+) -> Path:
+    """Return a path to a loadable ``hand_landmarker.task``, provisioning it if needed.
+
+    An existing bundle is loaded once to check it (≈ 0.1 s), unless ``check_cached`` is false: a caller
+    that loads it right away anyway skips that, and calls again with ``check_cached=True`` if its own
+    load fails (which replaces a corrupt bundle).
+    """
     path = path or default_model_path()
     if path.exists():
+        if not check_cached:
+            return path
         try:
             check_bundle(path)
             return path

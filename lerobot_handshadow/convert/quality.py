@@ -14,6 +14,9 @@ from lerobot_handshadow.robot.so101 import MOTORS, JointLimits
 
 SATURATION_MARGIN_RAD = 0.05
 """A joint counts as saturated within this distance of a limit (the paper's definition)."""
+PLOT_MARGINS = {"left": 0.12, "right": 0.985, "bottom": 0.055, "top": 0.985, "hspace": 0.15}
+"""Subplot margins of :func:`plot_episode` (figure fractions): what ``tight_layout`` finds for its
+labels, set directly, which saves drawing the figure twice (0.15–0.3 s per episode)."""
 
 
 @dataclass
@@ -165,6 +168,6 @@ def plot_episode(traj: Trajectory, fps: float, path: Path) -> None:
         ax.set_ylabel(f"{name}\n(deg)")
     axes[0].legend(loc="upper right", fontsize=7, ncol=3)
     axes[-1].set_xlabel(f"time (s), {fps:g} fps")
-    fig.tight_layout()
+    fig.subplots_adjust(**PLOT_MARGINS)
     fig.savefig(path, dpi=80)
     plt.close(fig)

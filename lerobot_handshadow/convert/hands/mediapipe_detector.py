@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -67,6 +68,22 @@ class MediaPipeDetectorConfig:
                 raise ValueError(f"MediaPipeDetectorConfig.{name} must be in [0, 1], got {value}")
 
 
+def _video_landmarker(model_path: Path, config: MediaPipeDetectorConfig) -> Any:
+    """A MediaPipe ``HandLandmarker`` in VIDEO mode loaded from ``model_path``."""
+    from mediapipe.tasks.python import BaseOptions
+    from mediapipe.tasks.python.vision import HandLandmarker, HandLandmarkerOptions, RunningMode
+
+    options = HandLandmarkerOptions(
+        base_options=BaseOptions(model_asset_path=str(model_path)),
+        running_mode=RunningMode.VIDEO,
+        num_hands=config.num_hands,
+        min_hand_detection_confidence=config.min_hand_detection_confidence,
+        min_hand_presence_confidence=config.min_hand_presence_confidence,
+        min_tracking_confidence=config.min_tracking_confidence,
+    )
+    return HandLandmarker.create_from_options(options)
+
+
 def _or_nan(value: float | None) -> float:
     return np.nan if value is None else value
 
@@ -75,25 +92,22 @@ class MediaPipeHandDetector(HandDetector):
     """Detects and tracks hands with MediaPipe Tasks in VIDEO mode (timestamps in ms)."""
 
     def __init__(self, config: MediaPipeDetectorConfig | None = None) -> None:
-        from mediapipe.tasks.python import BaseOptions
-        from mediapipe.tasks.python.vision import HandLandmarker, HandLandmarkerOptions, RunningMode
-
         self.config = config or MediaPipeDetectorConfig()
-        model_path = Path(self.config.model_path) if self.config.model_path else ensure_hand_model()
+        own_model = bool(self.config.model_path)
+        # The cached bundle is not loaded twice: loading it here is its check.
+        model_path = Path(self.config.model_path) if own_model else ensure_hand_model(check_cached=False)
         if not model_path.is_file():
             raise FileNotFoundError(
                 f"hand model {model_path} does not exist; set model_path to a hand_landmarker.task "
                 "bundle or leave it empty to provision one (python -m lerobot_handshadow.convert.hand_model)"
             )
-        options = HandLandmarkerOptions(
-            base_options=BaseOptions(model_asset_path=str(model_path)),
-            running_mode=RunningMode.VIDEO,
-            num_hands=self.config.num_hands,
-            min_hand_detection_confidence=self.config.min_hand_detection_confidence,
-            min_hand_presence_confidence=self.config.min_hand_presence_confidence,
-            min_tracking_confidence=self.config.min_tracking_confidence,
-        )
-        self._landmarker = HandLandmarker.create_from_options(options)
+        try:
+            self._landmarker = _video_landmarker(model_path, self.config)
+        except RuntimeError:
+            if own_model:
+                raise
+            model_path = ensure_hand_model()  # the cached bundle does not load: provision it again
+            self._landmarker = _video_landmarker(model_path, self.config)
         self._last_t_s: float | None = None
         self._last_ms = -1
         logger.debug("MediaPipe hand landmarker loaded from %s", model_path)
