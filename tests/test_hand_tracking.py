@@ -70,6 +70,21 @@ def test_palm_centre_and_size(hands_gt: tuple[np.ndarray, np.ndarray, np.ndarray
     assert hand_size_px(right).shape == (T,)
 
 
+def test_palm_centre_and_size_ignore_missing_landmarks(
+    hands_gt: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    _, right, left = hands_gt
+    hands = np.stack([right[0], left[0]])
+    hands[0, 13] = np.nan  # ring MCP of the first hand; the second hand is complete
+    hands[1, 17] = np.nan  # pinky MCP: its width is unknown, the length decides
+    centres = palm_centre_px(hands)
+    np.testing.assert_allclose(centres[0], right[0, [0, 5, 9, 17]].mean(axis=0))
+    np.testing.assert_allclose(centres[1], left[0, [0, 5, 9, 13]].mean(axis=0))
+    np.testing.assert_allclose(hand_size_px(hands)[1], np.linalg.norm(left[0, 9] - left[0, 0]))
+    with pytest.warns(RuntimeWarning, match="empty slice"):
+        assert np.isnan(palm_centre_px(np.full((21, 2), np.nan))).all()
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_single_hand_label_flips_never_drop_or_switch_it(
     tmp_path: Path, hands_gt: tuple[np.ndarray, np.ndarray, np.ndarray], seed: int

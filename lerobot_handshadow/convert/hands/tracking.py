@@ -16,6 +16,7 @@ its corrected label. Tracks unseen for more than ``max_lost_s`` are dropped.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
@@ -67,15 +68,34 @@ class HandSelectionConfig:
 
 
 def palm_centre_px(uv_px: np.ndarray) -> np.ndarray:
-    """Palm centre (…, 2) px of landmarks (…, 21, 2): mean of the wrist and finger MCPs."""
-    return np.nanmean(uv_px[..., PALM_LANDMARKS, :], axis=-2)
+    """Palm centre (…, 2) px of landmarks (…, 21, 2): mean of the wrist and finger MCPs (NaN ones
+    ignored)."""
+    return _palm_centre_px(uv_px[..., PALM_LANDMARKS, :])
 
 
 def hand_size_px(uv_px: np.ndarray) -> np.ndarray:
     """Hand size (…,) px: the larger of wrist → middle MCP and index MCP → pinky MCP."""
-    length = np.linalg.norm(uv_px[..., 9, :] - uv_px[..., 0, :], axis=-1)
-    width = np.linalg.norm(uv_px[..., 17, :] - uv_px[..., 5, :], axis=-1)
-    return np.fmax(length, width)
+    return _hand_size_px(uv_px[..., PALM_LANDMARKS, :])
+
+
+def _palm_centre_px(palm_px: np.ndarray) -> np.ndarray:
+    """:func:`palm_centre_px` of the :data:`PALM_LANDMARKS` (…, 5, 2) px."""
+    if np.isnan(palm_px).any():
+        return np.nanmean(palm_px, axis=-2)
+    return palm_px.sum(axis=-2) / len(PALM_LANDMARKS)  # nanmean's sum and division, without its overhead
+
+
+def _hand_size_px(palm_px: np.ndarray) -> np.ndarray:
+    """:func:`hand_size_px` of the :data:`PALM_LANDMARKS` (…, 5, 2) px: middle MCP − wrist, pinky
+    MCP − index MCP."""
+    length_width = _length_px(palm_px[..., (2, 4), :] - palm_px[..., (0, 1), :])
+    return np.fmax(length_width[..., 0], length_width[..., 1])
+
+
+def _length_px(d_px: np.ndarray) -> np.ndarray:
+    """Euclidean length (…,) of vectors (…, 2) px: ``np.linalg.norm(d_px, axis=-1)``'s arithmetic
+    without its overhead."""
+    return np.sqrt(np.add.reduce(d_px * d_px, axis=-1))
 
 
 @dataclass(eq=False)
@@ -115,6 +135,8 @@ class HandSelector:
         if chosen is None:
             return None
         track, detection = chosen
+        if detection.handedness == track.identity:
+            return detection
         return replace(detection, handedness=track.identity)
 
     def _select_by_label(self, detections: list[HandDetection]) -> HandDetection | None:
@@ -130,28 +152,28 @@ class HandSelector:
             self._followed = None
         if not detections:
             return []
-        uv = np.stack([d.uv_px for d in detections])
-        centres = palm_centre_px(uv)
-        sizes = hand_size_px(uv)
+        palm = np.array([d.uv_px for d in detections])[:, PALM_LANDMARKS]
+        centres = _palm_centre_px(palm)
+        sizes = _hand_size_px(palm).tolist()
         pairs: list[tuple[_Track, HandDetection]] = []
-        free = np.ones(len(detections), dtype=bool)
+        free = [True] * len(detections)
         if self._tracks:
-            track_centres = np.stack([tr.centre_px for tr in self._tracks])
+            track_centres = np.array([tr.centre_px for tr in self._tracks])
             track_sizes = np.array([tr.size_px for tr in self._tracks])
-            dist = np.linalg.norm(track_centres[:, None, :] - centres[None, :, :], axis=-1)
+            dist = _length_px(track_centres[:, None, :] - centres[None, :, :])
             dist = np.where(dist <= cfg.max_jump * track_sizes[:, None], dist, np.inf)  # NaN → inf too
-            taken = np.zeros(len(self._tracks), dtype=bool)
-            for flat in np.argsort(dist, axis=None):
-                k, j = np.unravel_index(flat, dist.shape)
-                if not np.isfinite(dist[k, j]):
+            taken = [False] * len(self._tracks)
+            flat_dist = dist.ravel().tolist()
+            for flat in np.argsort(dist, axis=None).tolist():  # (track, detection) pairs, nearest first
+                k, j = divmod(flat, len(detections))
+                if not math.isfinite(flat_dist[flat]):
                     break
                 if free[j] and not taken[k]:
                     free[j], taken[k] = False, True
                     self._update_track(self._tracks[k], detections[j], centres[j], sizes[j], t_s)
                     pairs.append((self._tracks[k], detections[j]))
-        for j in np.flatnonzero(free):
-            track = _Track(centres[j], float(sizes[j]), detections[j].handedness, t_s,
-                           deque(maxlen=cfg.vote_window))
+        for j in (j for j, unmatched in enumerate(free) if unmatched):
+            track = _Track(centres[j], sizes[j], detections[j].handedness, t_s, deque(maxlen=cfg.vote_window))
             track.votes.append(detections[j].handedness)
             self._tracks.append(track)
             pairs.append((track, detections[j]))
@@ -162,7 +184,7 @@ class HandSelector:
     ) -> None:
         track.centre_px, track.size_px, track.last_t_s = centre_px, float(size_px), t_s
         track.votes.append(detection.handedness)
-        opposite = sum(vote != track.identity for vote in track.votes)
+        opposite = len(track.votes) - track.votes.count(track.identity)
         if opposite >= self.config.switch_votes:
             track.identity = detection.handedness
             track.votes.clear()
