@@ -385,3 +385,17 @@ def test_window_alignment_rejects_bad_input(
     for window_px in (4, 0, -3, 2.0, True):
         with pytest.raises(ValueError, match="positive odd"):
             aligner.align_windows(raw, uv, window_px)  # type: ignore[arg-type]
+
+
+def test_depth_behind_the_colour_camera_is_a_hole() -> None:
+    """The colour camera 20 cm in front of the depth camera: a surface 15 cm from the depth
+    camera (left half) is behind it and must not show up; one at 60 cm (right half) is 40 cm away."""
+    raw = np.full((DEPTH.height, DEPTH.width), round(0.6 / UNITS_M), dtype=np.uint16)
+    raw[:, : DEPTH.width // 2] = round(0.15 / UNITS_M)
+    forward_20cm = RigidTransform(np.eye(3), np.array([0.0, 0.0, -0.2]))
+    aligner = DepthAligner(DEPTH, COLOR_PINHOLE, forward_20cm, UNITS_M)
+    full = aligner.align(raw)
+    seen = full[full != 0]
+    assert seen.size > 50_000
+    np.testing.assert_allclose(seen, 0.4, atol=1e-3)
+    assert _check_windows(aligner, raw, full, 5) > 100

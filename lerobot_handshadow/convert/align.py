@@ -26,11 +26,14 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from lerobot_handshadow.convert.lens import check_model, distort_normalized, pixel_rays
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
-_NO_SURFACE = np.iinfo(np.int64).max
+_NO_SURFACE = 0x7FFFFFFF << 32
+"""Z-buffer key of a colour pixel no footprint covers: above every depth key, box index 0."""
+_RAW_CODES = np.iinfo(np.uint16).max + 1
 
 
 @dataclass(frozen=True)
@@ -92,7 +95,13 @@ class DepthAligner:
         self._t32 = [np.float32(x) for x in self._t]
         # Valid raw depth codes.
         self._raw_min = max(int(np.ceil(cfg.min_depth_m / depth_units_m)), 1)
-        self._raw_max = min(int(np.floor(cfg.max_depth_m / depth_units_m)), np.iinfo(np.uint16).max)
+        self._raw_max = min(int(np.floor(cfg.max_depth_m / depth_units_m)), _RAW_CODES - 1)
+        codes = np.arange(_RAW_CODES)
+        valid = (codes >= self._raw_min) & (codes <= self._raw_max)
+        # Raw code → the code where valid, else 0 (uint16); → depth (float32 m) where valid, else NaN.
+        self._valid_code = np.where(valid, codes, 0).astype(np.uint16)
+        z_m = codes.astype(np.float32) * np.float32(depth_units_m)
+        self._code_z_m = np.where(valid, z_m, np.float32(np.nan))
         hd, wd = depth_intr.height, depth_intr.width
         hc, wc = color_intr.height, color_intr.width
         it = cfg.undistort_iterations
@@ -103,6 +112,10 @@ class DepthAligner:
         corner = _grid_rays(depth_intr, -0.5, (hd + 1, wd + 1), it) @ self._R.T
         corners = np.stack([corner[:-1, :-1], corner[1:, 1:]], axis=-1).reshape(hd, wd, 6)
         self._pixel_rays = _planes(np.concatenate([ray[..., 2:], corners], axis=-1))
+        # A pixel whose raw depth is valid lies in front of the colour camera: then validity alone
+        # marks the usable pixels (z_center is monotonic in z, so its value at min_depth_m decides).
+        z_center_min = self._code_z_m[self._raw_min] * self._pixel_rays[0] + self._t32[2]
+        self._valid_is_usable = bool((self._pixel_rays[0] > 0).all() and (z_center_min > 1e-6).all())
         # Tangent-plane terms. With dz/du = a, dz/dv = b at depth z the surface tangents are
         # a·ray + z·dray_du and b·ray + z·dray_dv, so the normal ∝ a·(ray × dray_dv) +
         # b·(dray_du × ray) + z·(dray_du × dray_dv), and normal·ray = z·(dray_du × dray_dv)·ray.
@@ -118,11 +131,12 @@ class DepthAligner:
         self._color_rays = _planes(color_rays[..., :2]).reshape(2, hc * wc)
         # Where colour pixel rays cross the depth image: p_d = Rᵀ(s·r_c − t), so at depth-frame
         # inverse depth w (1/m) the normalised depth-image point is A + B·w, affine in w.
-        # (4, Hc, Wc) planes A_x, A_y, B_x, B_y (float32: a far smaller error than the box margins).
+        # (4, Hc, Wc) float64 planes A_x, A_y, B_x, B_y (float64: boxes are not grown by rounding).
         dir_d = color_rays @ self._R  # Rᵀ r_c
         origin_d = self._t @ self._R  # Rᵀ t
         a = dir_d[..., :2] / dir_d[..., 2:]
-        self._reach = _planes(np.concatenate([a, a * origin_d[2] - origin_d[:2]], axis=-1))
+        self._reach = np.stack([a[..., 0], a[..., 1], a[..., 0] * origin_d[2] - origin_d[0],
+                                a[..., 1] * origin_d[2] - origin_d[1]])
         # Inverse depth-frame depths (1/m) of the valid range: (far, near).
         self._w_span = (1.0 / (self._raw_max * depth_units_m), 1.0 / (self._raw_min * depth_units_m))
         # Narrowing a box to the depths present pays only where depth moves the point (t ≠ 0).
@@ -131,12 +145,32 @@ class DepthAligner:
         self._depth_f = np.array([[depth_intr.fx], [depth_intr.fy]])
         self._depth_c = np.array([[depth_intr.cx], [depth_intr.cy]])
         self._depth_size = np.array([[wd], [hd]])
-        self._t_xy = np.array(self._t32[:2], dtype=np.float32).reshape(2, 1, 1)
-        self._color_f = np.array([color_intr.fx, color_intr.fy], dtype=np.float32).reshape(2, 1, 1)
-        self._color_c = np.array([color_intr.cx, color_intr.cy], dtype=np.float32).reshape(2, 1, 1)
-        self._color_end = np.array([[wc], [hc]], dtype=np.float32)
+        self._t_col = np.array(self._t32, dtype=np.float32).reshape(3, 1)
+        self._color_fc = [np.float32(x) for x in (color_intr.fx, color_intr.cx, color_intr.fy, color_intr.cy)]
+        self._color_end = np.array([[[wc]], [[hc]]], dtype=np.float32)
         self._color_size = np.array([wc, hc])
-        self._window_tables: dict[int, np.ndarray] = {}
+        self._max_footprint = np.float32(cfg.max_footprint_px)
+        self._refine_max_rel = np.float32(cfg.refine_max_rel)
+        self._window_tables: dict[int, tuple[np.ndarray | None, np.ndarray]] = {}
+
+    @functools.cached_property
+    def _pixel_ray_rows(self) -> np.ndarray:
+        """:attr:`_pixel_rays` as (Hd·Wd, 8) rows (one pad column): 32-byte rows gather fastest
+        when many small boxes are cut (made on the first use)."""
+        rows = np.zeros((self.depth_intr.height * self.depth_intr.width, 8), dtype=np.float32)
+        rows[:, :7] = self._pixel_rays.reshape(7, -1).T
+        return rows
+
+    @functools.cached_property
+    def _normal_term_rows(self) -> np.ndarray:
+        """:attr:`_normal_terms` as (Hd·Wd, 10) rows, to gather at the winners of small boxes
+        (made on the first use)."""
+        return np.ascontiguousarray(self._normal_terms.reshape(10, -1).T)
+
+    @functools.cached_property
+    def _reach_bounds(self) -> np.ndarray:
+        """(8, 1) minimum and maximum of :attr:`_reach` over the whole colour image."""
+        return np.concatenate([self._reach.min(axis=(1, 2)), self._reach.max(axis=(1, 2))])[:, None]
 
     def align(self, depth_raw: np.ndarray, roi_px: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Raw depth (Hd, Wd) uint16 → (Hc, Wc) float32 metres along the colour optical axis, 0 = hole.
@@ -151,8 +185,11 @@ class DepthAligner:
         u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, wc), min(v1, hc)
         if u1 <= u0 or v1 <= v0:
             return out
-        reach = self._reach[:, v0:v1, u0:u1]
-        bounds = np.concatenate([reach.min(axis=(1, 2)), reach.max(axis=(1, 2))])[:, None]
+        if (u0, v0, u1, v1) == (0, 0, wc, hc):
+            bounds = self._reach_bounds
+        else:
+            reach = self._reach[:, v0:v1, u0:u1]
+            bounds = np.concatenate([reach.min(axis=(1, 2)), reach.max(axis=(1, 2))])[:, None]
         target_px = np.array([[u0], [v0]], dtype=np.int32)
         out[v0:v1, u0:u1] = self._align_rects(depth_raw, bounds, target_px, (v1 - v0, u1 - u0))
         return out
@@ -200,29 +237,48 @@ class DepthAligner:
         ):
             raise ValueError(f"window_px must be a positive odd number of colour pixels, got {window_px!r}")
         w = int(window_px)
-        stack = np.zeros((len(uv_px), w, w), dtype=np.float32)
         origin = np.rint(uv_px) - w // 2
-        usable = ((origin > -w) & (origin < self._color_size)).all(axis=1)  # False for NaN
-        first_px = origin[usable].T.astype(np.int32)
-        if usable.any():
-            center = np.minimum(np.maximum(first_px + w // 2, 0), self._color_size[:, None] - 1)
-            table = self._window_table(w).take(center[1] * self.color_intr.width + center[0], axis=1)
-            full_box = table[8:].astype(np.int64).reshape(2, 2, -1)
-            stack[usable] = self._align_rects(depth_raw, table[:8], first_px, (w, w), full_box)
+        inside = (origin > -w) & (origin < self._color_size)  # False for NaN
+        usable = inside[:, 0] & inside[:, 1]
+        count = np.count_nonzero(usable)
+        every = count == len(uv_px)
+        first_px = (origin if every else origin[usable]).T.astype(np.int32)
+        if count == 0:
+            return np.zeros((len(uv_px), w, w), dtype=np.float32), usable, first_px
+        bounds_table, box_table = self._window_table(w)
+        slot_width = self.color_intr.width + w - 1
+        slot = first_px[1] * slot_width + first_px[0] + (w - 1) * (slot_width + 1)
+        bounds = None if bounds_table is None else bounds_table.take(slot, axis=1)
+        full_box = box_table.take(slot, axis=1).reshape(2, 2, count)
+        windows = self._align_rects(depth_raw, bounds, first_px, (w, w), full_box)
+        if every:
+            return windows, usable, first_px
+        stack = np.zeros((len(uv_px), w, w), dtype=np.float32)
+        stack[usable] = windows
         return stack, usable, first_px
 
-    def _window_table(self, window_px: int) -> np.ndarray:
-        """(12, Hc·Wc) float32, for the ``window_px``-square centred on each colour pixel (clipped to
-        the image): the minimum (4 rows) and maximum (4 rows) of :attr:`_reach` over it, then its
-        depth box for the whole valid depth range (first col, row; end col, row). Made once per size."""
-        table = self._window_tables.get(window_px)
-        if table is None:
+    def _window_table(self, window_px: int) -> tuple[np.ndarray | None, np.ndarray]:
+        """For the ``window_px``-square at every first colour pixel ``(u0, v0)`` from which it
+        overlaps the image (slot ``(v0 + w − 1)·(Wc + w − 1) + u0 + w − 1``), the minimum (4 rows)
+        and maximum (4 rows) of :attr:`_reach` over the square of the same size centred on its
+        centre clipped to the image (float32; only kept where boxes are narrowed to the depths
+        present), and that square's depth box for the whole valid depth range (int32 first col,
+        row; cols, rows; from the float64 values, so not grown by rounding). Made once per size."""
+        tables = self._window_tables.get(window_px)
+        if tables is None:
             half = window_px // 2
+            hc, wc = self.color_intr.height, self.color_intr.width
             lo = _sliding(self._reach, half, np.fmin, np.inf).reshape(4, -1)
             hi = _sliding(self._reach, half, np.fmax, -np.inf).reshape(4, -1)
-            table = np.concatenate([lo, hi, *self._slab(lo, hi, *self._w_span)]).astype(np.float32)
-            self._window_tables[window_px] = table
-        return table
+            cols = np.clip(np.arange(wc + window_px - 1) - half, 0, wc - 1)
+            rows = np.clip(np.arange(hc + window_px - 1) - half, 0, hc - 1)
+            slot_centre = (rows[:, None] * wc + cols).ravel()
+            box = np.concatenate(self._slab(lo, hi, *self._w_span)).astype(np.int32).take(slot_centre, axis=1)
+            bounds = None  # float32: the per-frame slabs need no more (the boxes have a pixel to spare)
+            if self._narrow_to_present:
+                bounds = np.concatenate([lo, hi]).astype(np.float32).take(slot_centre, axis=1)
+            tables = self._window_tables[window_px] = bounds, box
+        return tables
 
     def _check_depth(self, depth_raw: np.ndarray) -> None:
         hd, wd = self.depth_intr.height, self.depth_intr.width
@@ -235,48 +291,58 @@ class DepthAligner:
     def _align_rects(
         self,
         depth_raw: np.ndarray,
-        bounds: np.ndarray,
+        bounds: np.ndarray | None,
         target_px: np.ndarray,
         target_shape: tuple[int, int],
         full_box: np.ndarray | None = None,
     ) -> np.ndarray:
         """Aligned depth (K, rows, cols) of K colour rectangles of one shape, their first pixels
         ``target_px`` (2, K) int32 ``(u, v)`` (maybe outside the image); ``bounds`` (8, K): the
-        minimum and maximum of :attr:`_reach` over each rectangle's pixels inside the image;
-        ``full_box`` (2, 2, K): their depth boxes (first pixel, end) for the whole depth range, if known."""
+        minimum and maximum of :attr:`_reach` over each rectangle's pixels inside the image (only
+        needed where boxes are narrowed to the depths present or ``full_box`` is not given);
+        ``full_box`` (2, 2, K): their depth boxes (first pixel, size) for the whole depth range, if known."""
         count = target_px.shape[1]
         start, size = self._depth_boxes(depth_raw, bounds, full_box)
         if size.min() <= 0:
             return np.zeros((count, *target_shape), dtype=np.float32)
-        index = _box_index(start, size, self.depth_intr.width)
-        raw, rays = _cut(depth_raw, start, size, index), _cut(self._pixel_rays, start, size, index)
-        # One large box (ROI, full frame) is mostly winners: its tangent-plane terms are a view.
-        terms = _cut(self._normal_terms, start, size) if count == 1 else None
-        return self._splat(raw, rays, index, terms, target_px, target_shape).reshape(count, *target_shape)
+        cols, rows = size.tolist()
+        if count == 1:  # one large box (ROI, full frame): views
+            c0, r0 = start[:, 0].tolist()
+            index = None
+            raw = depth_raw[r0 : r0 + rows, c0 : c0 + cols].reshape(-1)
+            rays = self._pixel_rays[:, r0 : r0 + rows, c0 : c0 + cols].reshape(7, -1)
+        else:  # many small boxes: gathered (the rays as rows, then planes for the vectorised maths)
+            index = _box_index(start, cols, rows, self.depth_intr.width)
+            raw = depth_raw.reshape(-1).take(index)
+            rays = np.ascontiguousarray(self._pixel_ray_rows.take(index, axis=0).T)
+        values = self._splat(raw, rays, index, start, (count, rows, cols), target_px, target_shape)
+        return values.reshape(count, *target_shape)
 
     def _depth_boxes(
-        self, depth_raw: np.ndarray, bounds: np.ndarray, full_box: np.ndarray | None
+        self, depth_raw: np.ndarray, bounds: np.ndarray | None, full_box: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Equal-sized depth-image boxes holding every depth pixel (with its neighbours) that can
         land in K colour rectangles (see :meth:`_align_rects`): first for the whole valid depth
         range, then narrowed to the depths present there. Returns each box's first pixel (2, K)
         ``(col, row)`` and the shared size (2,) ``(cols, rows)``."""
-        lo, hi = bounds[:4], bounds[4:]
-        start, size = self._fit(*(self._slab(lo, hi, *self._w_span) if full_box is None else full_box))
+        if full_box is None:
+            full_box = self._slab(bounds[:4], bounds[4:], *self._w_span)
+        start, size = self._fit(*full_box)
         if not self._narrow_to_present or size.min() <= 0:
             return start, size
-        raw = _cut(depth_raw, start, size).reshape(start.shape[1], -1)
-        valid = (raw >= self._raw_min) & (raw <= self._raw_max)
-        # Windows without valid depth keep a one-depth slab (no depth pixel there can reach them).
-        far = np.maximum(np.where(valid, raw, 0).max(axis=1), self._raw_min)
-        near = np.minimum(np.where(valid, raw, self._raw_max).min(axis=1), far)
+        cols, rows = size.tolist()
+        code = self._valid_code.take(_boxes(depth_raw, start, cols, rows)).reshape(start.shape[1], -1)
+        # Windows without valid depth keep a one-depth slab (no depth pixel there can reach them);
+        # code − 1 wraps the holes (0) to the largest code, out of the minimum's way.
+        far = np.maximum(code.max(axis=1), self._raw_min)
+        near = np.minimum((code - np.uint16(1)).min(axis=1).astype(np.int64) + 1, far)
         units = self.depth_units_m
-        return self._fit(*self._slab(lo, hi, 1.0 / (far * units), 1.0 / (near * units)))
+        return self._fit(*self._slab(bounds[:4], bounds[4:], 1.0 / (far * units), 1.0 / (near * units)))
 
     def _slab(
         self, lo: np.ndarray, hi: np.ndarray, w_far: np.ndarray | float, w_near: np.ndarray | float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Depth-image boxes, first pixel and end (2, K) ``(col, row)``, of the slabs of colour rays
+        """Depth-image boxes, first pixel and size (2, K) ``(col, row)``, of the slabs of colour rays
         whose :attr:`_reach` values lie within ``lo``..``hi`` (4, K), between depth-frame inverse
         depths ``w_far``..``w_near`` (1/m), grown by ``window_margin_px`` (+1 for pixel edges)."""
         a_lo, b_lo, a_hi, b_hi = lo[:2], lo[2:], hi[:2], hi[2:]
@@ -295,123 +361,144 @@ class DepthAligner:
         m = self.config.window_margin_px + 1
         start = np.maximum(np.floor(xy_lo * self._depth_f + self._depth_c) - m, 0)
         end = np.minimum(np.ceil(xy_hi * self._depth_f + self._depth_c) + m + 1, self._depth_size)
-        return start.astype(np.int64), end.astype(np.int64)
+        return start.astype(np.int64), (end - start).astype(np.int64)
 
-    def _fit(self, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One size (the largest) for boxes ``start``..``end`` (2, K) ``(col, row)``: each grows
-        from its start, moved back where it would leave the depth image."""
-        size = (end - start).max(axis=1)
+    def _fit(self, start: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One size (the largest) for boxes of first pixel ``start`` and ``size`` (2, K) ``(col,
+        row)``: each grows from its start, moved back where it would leave the depth image."""
+        size = size.max(axis=1)
         return np.minimum(start, self._depth_size - size[:, None]), size
 
     def _splat(
         self,
         raw: np.ndarray,
         rays: np.ndarray,
-        depth_index: np.ndarray,
-        box_terms: np.ndarray | None,
+        depth_index: np.ndarray | None,
+        box_start: np.ndarray,
+        box_shape: tuple[int, int, int],
         target_px: np.ndarray,
         target_shape: tuple[int, int],
     ) -> np.ndarray:
         """Z-buffered footprint splatting of K depth boxes, each into its colour target rectangle.
 
-        ``raw`` (K, rows, cols) uint16 and ``rays`` (7, K, rows, cols) (:attr:`_pixel_rays`) of
-        boxes of the depth pixels ``depth_index`` (K, rows, cols) (flat), optionally with their
-        tangent-plane terms ``box_terms`` (10, K, rows, cols) (else gathered for the winners only);
-        the rectangles start at colour pixels ``target_px`` (2, K) ``(u, v)``. Returns
+        ``raw`` (N,) uint16 and ``rays`` (7, N) (:attr:`_pixel_rays`) of the N = K · rows · cols
+        depth pixels (flat indices ``depth_index`` (N,), None for one box) of K boxes of
+        ``box_shape`` ``(K, rows, cols)`` (row-major) with first pixels ``box_start`` (2, K)
+        ``(col, row)``; the rectangles start at colour pixels ``target_px`` (2, K) ``(u, v)``. Returns
         (K · th · tw,) float32 colour-frame depth (m), 0 = hole. Footprints are clipped to the
         colour image and capped as in the full frame, so a rectangle pixel gets the full-frame
         winner when its box holds every depth pixel that can reach it, with its neighbours.
 
         Everything runs on the flattened boxes (contiguous 1-D arrays are far faster than small
         sliced 3-D ones): the right neighbour of pixel ``p`` is ``p + 1``, the lower ``p + cols``.
+        Holes carry depth NaN, which every comparison below rejects.
         """
         cfg = self.config
-        count, rows, cols = raw.shape
-        size = count * rows * cols
+        count, rows, cols = box_shape
+        size = raw.size
         th, tw = target_shape
-        raw = raw.reshape(size)
-        valid = (raw >= self._raw_min) & (raw <= self._raw_max)
-        z = raw.astype(np.float32) * np.float32(self.depth_units_m)
-        planes = rays.reshape(7, size)
-        z_center = z * planes[0] + self._t32[2]
-        ok = valid & (z_center > 1e-6)
-        same_r = self._same_surface(z, ok, 1, _not_last(count * rows, cols))
-        same_d = self._same_surface(z, ok, cols, _not_last(count, rows * cols, cols))
-        with np.errstate(divide="ignore", invalid="ignore"):  # holes (z = 0) give inf / NaN, masked by ok
-            # (u, v) × (top-left, bottom-right corner) → first and last covered colour column / row.
-            uv = self._project(z, planes[1:].reshape(3, 2, size))
-            lo, hi = np.ceil(np.fmin(uv[:, 0], uv[:, 1])), np.floor(np.fmax(uv[:, 0], uv[:, 1]))
+        # Depth (m), NaN = hole, padded by holes (cols before, 2 · cols after) so that every pixel
+        # has all four neighbours and both rows of pairs below are views.
+        z_pad = np.empty(size + 3 * cols, dtype=np.float32)
+        z_pad[:cols] = np.nan
+        z_pad[cols + size :] = np.nan
+        z = self._code_z_m.take(raw, out=z_pad[cols : cols + size], mode="clip")  # codes are always in range
+        # Per pixel: the (u, v) size of its footprint's part in its target rectangle, its first
+        # pixel there, and z_center.
+        part = np.empty((5, count, rows * cols), dtype=np.float32)
+        z_center = np.multiply(z, rays[0], out=part[4].reshape(size))
+        z_center += self._t32[2]
+        if not self._valid_is_usable:  # pixels behind the colour camera are holes too
+            z[~(z_center > 1e-6)] = np.nan
+        # Pairs (q, q + 1) (row 0) and (q, q + cols) (row 1) of padded pixels: their depth step and
+        # whether they are one surface (same box row / box, both valid, step below
+        # same_surface_rel; the gates are NaN where the pair is not neighbours in a box).
+        gates = _neighbour_gates(count, rows, cols, cfg.same_surface_rel)
+        pairs = gates.shape[1]
+        step = np.empty((2, pairs), dtype=np.float32)
+        np.subtract(z_pad[1 : pairs + 1], z_pad[:pairs], out=step[0])
+        np.subtract(z_pad[cols : pairs + cols], z_pad[:pairs], out=step[1])
+        same = np.abs(step) <= z_pad[:pairs] * gates
+        same_r, same_d = same[0, cols : cols + size - 1], same[1, cols:size]  # of box pixel p, p + stride
+        with np.errstate(divide="ignore", invalid="ignore"):  # holes give NaN, rays behind the camera inf
+            # (u, v) × (top-left, bottom-right corner) → the covered colour columns / rows [lo, end).
+            uv = self._project(z, rays[1:])
+            lo, end = np.ceil(np.fmin(uv[0::2], uv[1::2])), np.floor(np.fmax(uv[0::2], uv[1::2]))
+            end += 1
             # Crack filling: stretch a footprint to meet its same-surface right / lower neighbour.
-            hi[0, :-1] = np.where(same_r, np.fmax(hi[0, :-1], lo[0, 1:] - 1), hi[0, :-1])
-            hi[1, :-cols] = np.where(same_d, np.fmax(hi[1, :-cols], lo[1, cols:] - 1), hi[1, :-cols])
-            # The footprint [first, end) as in the full frame (clipped to the image, capped; exact
-            # integers in float32) …
+            end_u, end_v = end[0, :-1], end[1, :-cols]
+            np.putmask(end_u, same_r, np.fmax(end_u, lo[0, 1:]))
+            np.putmask(end_v, same_d, np.fmax(end_v, lo[1, cols:]))
+            # The footprint as in the full frame (clipped to the image, capped; exact integers in
+            # float32) …
             first = np.maximum(lo, 0)
-            end = np.minimum(np.minimum(hi + 1, self._color_end), first + np.float32(cfg.max_footprint_px))
+            np.minimum(end, first + self._max_footprint, out=end)
             # … then its part inside its box's target rectangle.
             rect = target_px.astype(np.float32)[:, :, None]
+            rect_end = np.minimum(rect + _rect_size(tw, th), self._color_end)
             covered = np.maximum(first.reshape(2, count, -1), rect)
-            n = np.minimum(end.reshape(2, count, -1), rect + np.array([[[tw]], [[th]]], np.float32)) - covered
-            hit = np.flatnonzero(ok & (np.minimum(n[0], n[1]) > 0).reshape(size))  # False for NaN
-        values = np.zeros(count * th * tw, dtype=np.float32)
-        if hit.size == 0:
-            return values
-        nx, ny = n.reshape(2, size).take(hit, axis=1).astype(np.int64)
-        du, dv = (covered - rect).reshape(2, size).take(hit, axis=1).astype(np.int64)
-        # Positive float32 bit patterns order like the values: key = depth bits | box-stack index
-        # (row-major inside a box, so depth ties go to the same pixel as in the full frame).
-        key = (z_center[hit].view(np.int32).astype(np.int64) << 32) | hit
-        base = (hit // (rows * cols)) * (th * tw) + dv * tw + du
-        targets, keys = [base], [key]  # every footprint covers at least its first pixel
-        foot = np.arange(hit.size)
-        for dy in range(int(ny.max())):
-            foot = foot[ny[foot] > dy] if dy else foot  # footprints at least dy + 1 pixels tall
-            wide = foot
-            for dx in range(int(nx[foot].max())):
-                wide = wide[nx[wide] > dx] if dx else wide  # … and dx + 1 pixels wide
-                if dx or dy:
-                    targets.append(base[wide] + (dy * tw + dx))
-                    keys.append(key[wide])
-        zbuf = np.full(count * th * tw, _NO_SURFACE, dtype=np.int64)
-        np.minimum.at(zbuf, np.concatenate(targets), np.concatenate(keys))
-        pix = np.flatnonzero(zbuf != _NO_SURFACE)
-        src = zbuf[pix] & 0xFFFFFFFF
-        depth_c = z_center[src]
-        if cfg.refine:
-            wc = self.color_intr.width
-            target, rest = np.divmod(pix, th * tw)
-            offsets = (np.arange(th)[:, None] * wc + np.arange(tw)).ravel()
-            color = (target_px[1] * wc + target_px[0]).take(target) + offsets.take(rest)
-            color_rays = self._color_rays.take(color, axis=1)
-            a, b = _surface_step(z, same_r, 1), _surface_step(z, same_d, cols)
-            if box_terms is not None:  # the normal over the boxes, then at the winners
-                terms = box_terms.reshape(10, size)
-                normal = (a * terms[0:3] + b * terms[3:6] + z * terms[6:9]).take(src, axis=1)
-                n_z_dot_ray = terms[9].take(src)
-            else:  # the winners' terms
-                terms = self._normal_terms.reshape(10, -1).take(depth_index.ravel().take(src), axis=1)
-                normal = a.take(src) * terms[0:3] + b.take(src) * terms[3:6] + z.take(src) * terms[6:9]
-                n_z_dot_ray = terms[9]
-            depth_c = self._refine(z.take(src), normal, n_z_dot_ray, color_rays, depth_c)
-        values[pix] = depth_c
-        return values
-
-    def _same_surface(self, z: np.ndarray, ok: np.ndarray, stride: int, inside: np.ndarray) -> np.ndarray:
-        """(N − stride,) whether flat pixels ``p`` and ``p + stride`` are neighbours (``inside``) of
-        one surface: both valid, depth step below ``same_surface_rel``."""
-        rel = np.float32(self.config.same_surface_rel)
-        near, far = z[:-stride], z[stride:]
-        return ok[:-stride] & ok[stride:] & (np.abs(far - near) <= rel * near) & inside
+            n = np.subtract(np.minimum(end.reshape(2, count, -1), rect_end), covered, out=part[:2])
+            np.subtract(covered, rect, out=part[2:4])
+            hit = (np.minimum(n[0], n[1]) > 0).reshape(size).nonzero()[0]  # False for NaN
+            if hit.size == 0:
+                return np.zeros(count * th * tw, dtype=np.float32)
+            at_hit = part.reshape(5, size).take(hit, axis=1)
+            nx, ny, du, dv, z_hit = at_hit
+            # Positive float32 bit patterns order like the values: key = depth bits | box-stack
+            # index (row-major inside a box, so depth ties go to the same pixel as in the full frame).
+            key = (z_hit.view(np.int32).astype(np.int64) << 32) | hit
+            # Every footprint covers its first pixel (dv · tw + du < th · tw: exact in float32).
+            base = (dv * tw + du).astype(np.int64) + _rect_bases(count, rows * cols, th * tw).take(hit)
+            reach_x, reach_y = int(nx.max()), int(ny.max())
+            if reach_x * reach_y > 1:  # the other pixels of the footprints that cover more than one
+                dy, dx = _footprint_offsets(reach_x, reach_y)
+                covers = (nx[:, None] > dx) & (ny[:, None] > dy)
+                key = np.broadcast_to(key[:, None], covers.shape)[covers]
+                base = (base[:, None] + (dy * tw + dx))[covers]
+            zbuf = np.empty(count * th * tw, dtype=np.int64)
+            zbuf.fill(_NO_SURFACE)
+            np.minimum.at(zbuf, base, key)
+            src = zbuf & 0xFFFFFFFF  # the winners; 0 (a valid index, masked at the end) where none is
+            depth_c = z_center.take(src)
+            if cfg.refine:
+                wc = self.color_intr.width
+                color = ((target_px[1] * wc + target_px[0])[:, None] + _box_offsets(th, tw, wc)).reshape(-1)
+                z_src = z.take(src)
+                if count == 1:  # one large box is mostly winners: tangent planes over it, then taken
+                    a, b = _surface_steps(step, same, cols)
+                    c0, r0 = box_start[:, 0].tolist()
+                    terms = self._normal_terms[:, r0 : r0 + rows, c0 : c0 + cols].reshape(10, -1)
+                    normal = (a * terms[0:3] + b * terms[3:6] + z * terms[6:9]).take(src, axis=1)
+                    terms = terms[9:].take(src, axis=1)
+                else:  # the winners' tangent planes
+                    a, b = _surface_steps(step, same, cols, src)
+                    terms = np.ascontiguousarray(self._normal_term_rows.take(depth_index.take(src), axis=0).T)
+                    normal = a * terms[0:3] + b * terms[3:6] + z_src * terms[6:9]
+                color_rays = self._color_rays.take(color, axis=1, mode="clip")  # off-image ones are masked
+                depth_c = self._refine(z_src, normal, terms[-1], color_rays, depth_c)
+        return np.where(zbuf != _NO_SURFACE, depth_c, np.float32(0.0))
 
     def _project(self, z: np.ndarray, rays: np.ndarray) -> np.ndarray:
-        """Colour pixels (2, 2, N) ``(u, v)`` of the points ``z · rays + t`` (rays: (3, 2, N) planes);
-        call under ``np.errstate``: holes (z = 0) give inf / NaN."""
+        """Colour pixels (4, N) ``(u_tl, u_br, v_tl, v_br)`` of the corner points ``z · rays + t``
+        (rays: (6, N) rows ``x_tl, x_br, y_tl, y_br, z_tl, z_br``); call under ``np.errstate``:
+        holes (z NaN) give NaN."""
         intr = self.color_intr
-        inv_z = np.float32(1.0) / (z * rays[2] + self._t32[2])
-        xy = (z * rays[:2] + self._t_xy) * inv_z
+        tx, ty, tz = self._t32
+        p = rays * z
+        p[0:2] += tx
+        p[2:4] += ty
+        p[4:6] += tz
+        inv_z = np.float32(1.0) / p[4:6]
+        xy = p[0:4].reshape(2, 2, -1)
+        xy *= inv_z
         if intr.has_distortion:
             xy = np.stack(distort_normalized(intr, xy[0], xy[1]))
-        return xy * self._color_f + self._color_c
+        fx, cx, fy, cy = self._color_fc
+        xy[0] *= fx
+        xy[0] += cx
+        xy[1] *= fy
+        xy[1] += cy
+        return xy.reshape(4, -1)
 
     def _refine(
         self,
@@ -423,15 +510,15 @@ class DepthAligner:
     ) -> np.ndarray:
         """Depth where each colour ray ``(x, y, 1)`` (``color_rays``: (2, M)) meets the tangent plane
         (``normal`` (3, M), see ``__init__``) of its winning depth pixel (raw depth ``z_src`` m);
-        ``depth_c`` where that is ill-posed."""
-        tx, ty, tz = self._t32
+        ``depth_c`` where that is ill-posed. Call under ``np.errstate`` (ill-posed: 0 / 0)."""
         # normal · p_center with p_center = z·ray + t.
         num = z_src * z_src * n_z_dot_ray
-        num += normal[0] * tx + normal[1] * ty + normal[2] * tz
-        den = normal[0] * color_rays[0] + normal[1] * color_rays[1] + normal[2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = num / den
-        good = np.abs(s - depth_c) <= np.float32(self.config.refine_max_rel) * depth_c  # False for NaN
+        n_t = normal * self._t_col
+        num += n_t[0] + n_t[1] + n_t[2]
+        n_xy = normal[:2] * color_rays
+        den = n_xy[0] + n_xy[1] + normal[2]
+        s = num / den
+        good = np.abs(s - depth_c) <= self._refine_max_rel * depth_c  # False for NaN
         return np.where(good, s, depth_c)
 
 
@@ -440,34 +527,59 @@ def _planes(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.moveaxis(a, -1, 0), dtype=np.float32)
 
 
+@functools.lru_cache(maxsize=8)
+def _neighbour_gates(count: int, rows: int, cols: int, rel: float) -> np.ndarray:
+    """Read-only float32 gates (2, P) of the pixel pairs ``(q, q + 1)`` (row 0) and ``(q, q + cols)``
+    (row 1) of K = ``count`` flat row-major ``rows`` × ``cols`` boxes with ``cols`` pixels of padding
+    before them (P = K · rows · cols + 2 · cols − 1): ``rel`` where the pair is neighbours in one
+    box row / box, NaN elsewhere (so that ``|dz| <= z · gate`` fails there)."""
+    box = rows * cols
+    size = count * box
+    gates = np.full((2, size + 2 * cols - 1), np.nan, dtype=np.float32)
+    for gate, blocks, length, stride in ((gates[0], count * rows, cols, 1), (gates[1], count, box, cols)):
+        inside = np.full((blocks, length), np.float32(rel), dtype=np.float32)
+        inside[:, length - stride :] = np.nan
+        gate[cols : cols + size - stride] = inside.reshape(-1)[:-stride]
+    gates.flags.writeable = False
+    return gates
+
+
 @functools.lru_cache(maxsize=32)
-def _not_last(blocks: int, length: int, stride: int = 1) -> np.ndarray:
-    """(blocks · length − stride,) read-only flat mask: False where ``p`` is within ``stride`` of the
-    end of its block of ``length`` (its ``p + stride`` neighbour lies in the next block)."""
-    mask = np.ones((blocks, length), dtype=bool)
-    mask[:, length - stride :] = False
-    mask.flags.writeable = False
-    return mask.reshape(-1)[:-stride]
+def _box_offsets(rows: int, cols: int, width: int) -> np.ndarray:
+    """(rows · cols,) read-only flat offsets, row-major, of a ``cols`` × ``rows`` box in an image
+    ``width`` pixels wide from its first pixel."""
+    offsets = (np.arange(rows)[:, None] * width + np.arange(cols)).reshape(-1)
+    offsets.flags.writeable = False
+    return offsets
 
 
-def _box_index(start: np.ndarray, size: np.ndarray, width: int) -> np.ndarray:
-    """(K, rows, cols) flat indices into an image ``width`` pixels wide of the boxes with first
-    pixels ``start`` (2, K) ``(col, row)`` and ``size`` (2,) ``(cols, rows)``."""
-    cols, rows = size.tolist()
+def _box_index(start: np.ndarray, cols: int, rows: int, width: int) -> np.ndarray:
+    """(K · rows · cols,) flat indices into an image ``width`` pixels wide of the K boxes (each
+    row-major) with first pixels ``start`` (2, K) ``(col, row)``."""
     first = start[1] * width + start[0]
-    return first[:, None, None] + (np.arange(rows)[:, None] * width + np.arange(cols))
+    return (first[:, None] + _box_offsets(rows, cols, width)).reshape(-1)
 
 
-def _cut(
-    image: np.ndarray, start: np.ndarray, size: np.ndarray, index: np.ndarray | None = None
-) -> np.ndarray:
-    """(..., H, W) image → (..., K, rows, cols) boxes (see :func:`_box_index`; ``index``: theirs if
-    already made). One box is a view, several are gathered."""
+def _boxes(image: np.ndarray, start: np.ndarray, cols: int, rows: int) -> np.ndarray:
+    """(K, rows, cols) boxes of an (H, W) image with first pixels ``start`` (2, K) ``(col, row)``
+    (each inside the image): a view of one box; copies of several, gathered through a read-only
+    strided view of all its boxes of that size (no index array)."""
     if start.shape[1] == 1:
-        (c0, r0), (cols, rows) = start[:, 0].tolist(), size.tolist()
-        return image[..., None, r0 : r0 + rows, c0 : c0 + cols]
-    index = _box_index(start, size, image.shape[-1]) if index is None else index
-    return image.reshape(*image.shape[:-2], -1).take(index, axis=-1)
+        (c0, r0) = start[:, 0].tolist()
+        return image[None, r0 : r0 + rows, c0 : c0 + cols]
+    h, w = image.shape
+    step_r, step_c = image.strides
+    windows = as_strided(image, (h - rows + 1, w - cols + 1, rows, cols), (step_r, step_c, step_r, step_c),
+                         writeable=False)
+    return windows[start[1], start[0]]
+
+
+@functools.lru_cache(maxsize=32)
+def _footprint_offsets(cols: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column offsets (rows · cols,) of the pixels of a ``cols`` × ``rows`` footprint."""
+    dy, dx = np.divmod(np.arange(rows * cols), cols)
+    dy.flags.writeable = dx.flags.writeable = False
+    return dy, dx
 
 
 def _sliding(planes: np.ndarray, half: int, op: np.ufunc, fill: float) -> np.ndarray:
@@ -484,13 +596,49 @@ def _sliding(planes: np.ndarray, half: int, op: np.ufunc, fill: float) -> np.nda
     return out
 
 
-def _surface_step(z: np.ndarray, same: np.ndarray, stride: int) -> np.ndarray:
-    """dz per step of ``stride`` flat pixels (1: u, cols: v): the mean of the steps to the
-    same-surface neighbours (``same``: (N − stride,) between ``p`` and ``p + stride``), a central
-    difference, one-sided where only one neighbour is, 0 where none is."""
-    size = z.size
-    step = np.zeros(size + stride, dtype=np.float32)
-    count = np.zeros(size + stride, dtype=np.float32)
-    step[stride:size] = np.where(same, z[stride:] - z[:-stride], np.float32(0.0))
-    count[stride:size] = same
-    return (step[:size] + step[stride:]) / np.maximum(count[:size] + count[stride:], np.float32(1.0))
+def _surface_steps(
+    step: np.ndarray, same: np.ndarray, cols: int, pixel: np.ndarray | None = None
+) -> np.ndarray:
+    """(2, M) dz (m) per step in u and v at M box pixels ``pixel`` (all N if None): the mean of the
+    depth steps to the same-surface neighbours, a central difference, one-sided where only one
+    neighbour is, 0 where none is. ``step``, ``same`` (2, P): the depth step and same-surface flag
+    from padded pixel ``q = p + cols`` to ``q + 1`` (row 0) and to ``q + cols`` (row 1)."""
+    # The pairs (p − 1, p), (p, p + 1), (p − cols, p), (p, p + cols) in the flat (2, P) arrays.
+    pairs = step.shape[1]
+    if pixel is None:  # every pixel: the pairs are slices
+        size = pairs + 1 - 2 * cols
+        first = (cols - 1, cols, pairs, pairs + cols)
+        is_same = np.stack([same.reshape(-1)[i : i + size] for i in first])
+        steps = np.stack([step.reshape(-1)[i : i + size] for i in first])
+    else:
+        index = pixel + _pair_offsets(pairs, cols)
+        is_same = same.reshape(-1).take(index)
+        steps = step.reshape(-1).take(index)
+    steps = np.where(is_same, steps, np.float32(0.0))
+    count = np.add(is_same[0::2], is_same[1::2], dtype=np.float32)
+    return (steps[0::2] + steps[1::2]) / np.maximum(count, np.float32(1.0))
+
+
+@functools.lru_cache(maxsize=32)
+def _pair_offsets(pairs: int, cols: int) -> np.ndarray:
+    """(4, 1) read-only offsets from box pixel ``p`` to its pairs in :func:`_surface_steps`."""
+    offsets = np.array([[cols - 1], [cols], [pairs], [pairs + cols]])
+    offsets.flags.writeable = False
+    return offsets
+
+
+@functools.lru_cache(maxsize=32)
+def _rect_size(cols: int, rows: int) -> np.ndarray:
+    """(2, 1, 1) read-only float32 ``(cols, rows)`` of a target rectangle."""
+    size = np.array([[[cols]], [[rows]]], dtype=np.float32)
+    size.flags.writeable = False
+    return size
+
+
+@functools.lru_cache(maxsize=8)
+def _rect_bases(count: int, box_pixels: int, rect_pixels: int) -> np.ndarray:
+    """(K · box_pixels,) read-only: where the target rectangle of each pixel of K stacked boxes
+    starts in the flat output of K rectangles of ``rect_pixels`` each."""
+    bases = np.repeat(np.arange(count, dtype=np.int64) * rect_pixels, box_pixels)
+    bases.flags.writeable = False
+    return bases
