@@ -1,8 +1,7 @@
 """End-to-end converter speed (frames/s) and peak memory against recording length.
 
-Each run is a child process (``end_to_end.py --child BAG ROOT CONFIG.yaml``) doing what
-``python -m lerobot_handshadow.convert --bag BAG --repo-id bench/e2e --root ROOT --overwrite
---config CONFIG.yaml`` does (``convert_recordings``).
+Each run is the command line itself, ``python -m lerobot_handshadow.convert --bag BAG --repo-id
+bench/e2e --root ROOT --overwrite --no-progress [--config CONFIG.yaml]``, in a child process.
 Wall time and CPU time (user + system of the converter and its writer process, from ``os.wait4``)
 are measured; peak memory is the largest sum of the resident sizes of the converter's process
 tree, sampled every 50 ms. Two pairs of recordings, all 640×480 RGB-D at 30 fps: the real hand
@@ -92,15 +91,6 @@ def run_child(args: list[str]) -> dict[str, float]:
     return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": peak_rss / 2**20}
 
 
-def child(bag: str, root: str, config_yaml: str) -> None:
-    """One conversion, as the CLI does it (``--child``); ``config_yaml`` "" = defaults."""
-    from lerobot_handshadow.convert.config import load_config
-    from lerobot_handshadow.convert.pipeline import convert_recordings
-
-    config = load_config(config_yaml or None)
-    convert_recordings([Path(bag)], "bench/e2e", Path(root), config, overwrite=True, progress=False)
-
-
 def video_frames_in(root: Path) -> tuple[int, int]:
     """(frames in the dataset table, frames in its colour video) of a one-episode dataset."""
     info = json.loads((root / "meta" / "info.json").read_text())
@@ -113,9 +103,6 @@ def video_frames_in(root: Path) -> tuple[int, int]:
 
 
 def main() -> None:
-    if sys.argv[1:2] == ["--child"]:
-        child(*sys.argv[2:5])
-        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="runs per configuration and recording")
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
@@ -131,7 +118,6 @@ def main() -> None:
     config_dir = BENCH_DIR / "configs"
     config_dir.mkdir(parents=True, exist_ok=True)
     root = BENCH_DIR / "e2e_dataset"
-    script = str(Path(__file__).resolve())
 
     host_before = host_speed_ms()
     results = []
@@ -145,7 +131,9 @@ def main() -> None:
         for kind, pair in bags.items():
             per_bag = {}
             for bag_name, bag in pair.items():
-                cli = [script, "--child", str(bag), str(root), config_path]
+                cli = ["-m", "lerobot_handshadow.convert", "--bag", str(bag), "--repo-id", "bench/e2e",
+                       "--root", str(root), "--overwrite", "--no-progress"]
+                cli += ["--config", config_path] if config_path else []
                 runs = [run_child(cli) for _ in range(args.repeats)]
                 table_frames, video_frames = video_frames_in(root)
                 per_bag[bag_name] = {

@@ -3,7 +3,8 @@
 Each stage runs alone over every frame of a recording (default: the rendered 10 s sample,
 640×480 at 30 fps; ``--bag`` for another) with the converter's default configuration:
 
-* bag decode: colour + depth messages → arrays on the constant-rate timeline (``iter_frames``);
+* bag decode: colour + depth messages → arrays on the constant-rate timeline (``iter_frames``),
+  with the first read of the colour pixels from the page cache;
 * detection: MediaPipe VIDEO mode, ``num_hands`` 1 (default) and 2; hand selection;
 * depth alignment in the 21 landmark windows (default); for reference the hand's bounding box
   (with and without ``refine``) and the full frame;
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import mmap
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -104,10 +106,20 @@ def load_frames(bag: Path, fps: float) -> list[RGBDFrame]:
         return list(rec.iter_frames(fps=fps, with_depth=True, align=False))
 
 
+PAGE_BYTES = mmap.PAGESIZE
+
+
 def stream_frames(bag: Path, fps: float, with_depth: bool) -> int:
-    """Decode every frame and drop it, as the converter's streaming passes do."""
+    """Decode every frame and drop it, as the converter's streaming passes do. Images are views of
+    the memory-mapped recording, read when first touched: one byte of every page of the colour image
+    is touched here, so that reading it from the page cache is counted in this stage, not in the
+    detector's or encoder's copy (depth is only read in the landmark windows, by the alignment)."""
     with open_recording(bag) as rec:
-        return sum(1 for _ in rec.iter_frames(fps=fps, with_depth=with_depth, align=False))
+        n = 0
+        for frame in rec.iter_frames(fps=fps, with_depth=with_depth, align=False):
+            frame.color_rgb.reshape(-1)[::PAGE_BYTES].max()
+            n += 1
+        return n
 
 
 def detect_all(frames: list[RGBDFrame], num_hands: int) -> list[list[HandDetection]]:

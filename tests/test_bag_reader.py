@@ -163,7 +163,7 @@ def test_round_trip_of_streams_intrinsics_extrinsics_and_units(encoding: str, tm
         assert (rec.color_fps, rec.depth_fps, rec.color_encoding) == (15.0, 30.0, encoding)
         (frame,) = list(rec.iter_frames(align=False))
     np.testing.assert_array_equal(frame.depth_raw, raw)
-    assert frame.color_rgb.flags.writeable and frame.depth_raw.flags.writeable
+    assert not frame.color_rgb.flags.writeable and not frame.depth_raw.flags.writeable  # views, no copies
     if encoding == "yuyv":  # 4:2:2 chroma subsampling and 8-bit Y'CbCr are lossy
         assert np.abs(frame.color_rgb.astype(int) - rgb).mean() < 2.0
         assert np.abs(frame.color_rgb.astype(int) - rgb).max() <= 6
@@ -348,7 +348,7 @@ def test_indexed_payloads_equal_rosbags_messages(
                     if message is None:
                         del streams[topic]
                         continue
-                    assert message.payload.dtype == np.uint8 and message.payload.flags.writeable
+                    assert message.payload.dtype == np.uint8 and not message.payload.flags.writeable
                     got[topic].append((message.t_ns, message.payload.tobytes()))
         assert got == expected, path
 
@@ -382,8 +382,8 @@ def _rosbags_frames(path: Path, fps: float, with_depth: bool) -> list[Expected]:
 
 
 def _assert_frames_equal_rosbags(path: Path, fps: float, with_depth: bool) -> list[RGBDFrame]:
-    """Each frame equals the rosbags path; then it is overwritten, which must not change later
-    frames (duplicated colour frames and depth frames paired twice are independent arrays)."""
+    """Each frame equals the rosbags path, is read-only (a view of the recording, which nothing may
+    write into), and stays valid after the recording is closed."""
     expected = _rosbags_frames(path, fps, with_depth)
     kept = []
     with open_recording(path) as rec:
@@ -393,15 +393,19 @@ def _assert_frames_equal_rosbags(path: Path, fps: float, with_depth: bool) -> li
             assert (frame.t_s, frame.t_color_s) == (t_s, t_color_s)
             np.testing.assert_array_equal(frame.t_depth_s, t_depth_s)  # NaN == NaN without depth
             np.testing.assert_array_equal(frame.color_rgb, rgb, strict=True)
-            frame.color_rgb[:] = 0
+            with pytest.raises(ValueError, match="read-only"):
+                frame.color_rgb[:] = 0
             if with_depth:
                 np.testing.assert_array_equal(frame.depth_raw, raw, strict=True)
-                frame.depth_raw[:] = 0
+                assert not frame.depth_raw.flags.writeable
             else:
                 assert frame.depth_raw is None and frame.depth_m is None
-            kept.append(frame)
-    assert all(not f.color_rgb.any() for f in kept)  # nothing re-filled an array handed out
-    return kept
+            kept.append((frame, rgb, raw))
+    for frame, rgb, raw in kept:  # the recording is closed: the views still hold its bytes
+        np.testing.assert_array_equal(frame.color_rgb, rgb, strict=True)
+        if with_depth:
+            np.testing.assert_array_equal(frame.depth_raw, raw, strict=True)
+    return [frame for frame, _, _ in kept]
 
 
 def test_real_bag_frames_equal_the_rosbags_path(sdk_bag: Path) -> None:

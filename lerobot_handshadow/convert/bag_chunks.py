@@ -4,23 +4,27 @@
 needs from it, and a second iterator (the other image stream) reads the same chunks again.
 Here each message is found from its index entry (chunk data position + offset):
 
-* uncompressed chunks (``none``): one small ``pread`` of the record header, then one ``preadv``
-  of the message data straight into a fresh buffer: the other streams' messages are never read;
+* uncompressed chunks (``none``): the file is memory-mapped and a payload is a view of its bytes
+  there: nothing is copied, and only the pages a caller touches are read (the other streams'
+  messages, or the depth outside the landmark windows, never are);
 * compressed chunks (``bz2``, ``lz4``): each chunk is decompressed once into a small cache
-  that every stream reads from.
+  that every stream reads from; a payload is a view of its decompressed chunk.
 
 The record header is checked against the index (a message record of that connection, at that
 record time); anything else raises rosbags' :class:`~rosbags.rosbag1.ReaderError`. Payloads
-are fresh writable ``uint8`` arrays: nothing refers to them once the caller drops them.
+are read-only ``uint8`` arrays that keep what they view alive: they stay valid after the reader
+closes, and can be shared (a frame used for two output frames).
 """
 
 from __future__ import annotations
 
+import contextlib
+import mmap
 import os
 import struct
 from collections import OrderedDict
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from rosbags.interfaces import Connection
@@ -49,44 +53,31 @@ class MessageReaderConfig:
             )
 
 
-@dataclass(eq=False)
+@dataclass(frozen=True, eq=False)
 class BagMessage:
-    """One message: its connection, record time (ns since the epoch), index entry and payload.
-
-    ``payload`` is the serialised ROS1 message. :meth:`take` hands it to a caller to keep (and
-    write into); a message taken twice (a frame used for two output frames) is read again.
-    """
+    """One message: its connection, record time (ns since the epoch), index entry and payload
+    (the serialised ROS1 message, read-only)."""
 
     conn: Connection
     t_ns: int
     entry: IndexData
     payload: np.ndarray
-    source: IndexedMessageReader = field(repr=False)
-    taken: bool = False
-
-    def take(self) -> np.ndarray:
-        """The payload for the caller alone: this buffer the first time, a fresh read after."""
-        if self.taken:
-            return self.source.payload(self.conn, self.entry)
-        self.taken = True
-        return self.payload
 
 
-class _FileChunk:
-    """An uncompressed chunk: bytes are read from the file where they are."""
+class _MappedChunk:
+    """An uncompressed chunk, read where it lies in the memory-mapped file."""
 
-    def __init__(self, fd: int, chunk: Chunk) -> None:
-        self.fd, self.start, self.size = fd, chunk.datapos, chunk.datasize
+    def __init__(self, data: mmap.mmap, chunk: Chunk) -> None:
+        self.data, self.start = data, chunk.datapos
+        self.size = max(0, min(chunk.datasize, len(data) - chunk.datapos))  # a truncated file ends early
 
     def peek(self, pos: int, n: int) -> bytes:
-        return os.pread(self.fd, max(0, min(n, self.size - pos)), self.start + pos)
+        return self.data[self.start + pos : self.start + min(pos + n, self.size)]
 
     def read(self, pos: int, n: int) -> np.ndarray:
-        out = np.empty(n, dtype=np.uint8)
-        got = os.preadv(self.fd, [out], self.start + pos)
-        if got != n:
-            raise ReaderError(f"Got only {got} of requested {n} bytes.")
-        return out
+        if pos + n > self.size:
+            raise ReaderError(f"Got only {max(0, self.size - pos)} of requested {n} bytes.")
+        return np.frombuffer(self.data, dtype=np.uint8, count=n, offset=self.start + pos)
 
 
 class _MemoryChunk:
@@ -99,7 +90,7 @@ class _MemoryChunk:
         return self.data[pos : pos + n]
 
     def read(self, pos: int, n: int) -> np.ndarray:
-        return np.frombuffer(self.data, dtype=np.uint8, count=n, offset=pos).copy()
+        return np.frombuffer(self.data, dtype=np.uint8, count=n, offset=pos)
 
 
 def _header_fields(header: bytes) -> dict[bytes, bytes]:
@@ -128,14 +119,15 @@ class IndexedMessageReader:
         self.config = config or MessageReaderConfig()
         self._reader = reader
         self._cache: OrderedDict[int, _MemoryChunk] = OrderedDict()
+        self._map: mmap.mmap | None = None
 
     def messages(self, conn: Connection) -> Iterator[BagMessage]:
         """Every message of ``conn`` in record-time order (the order of rosbags' ``messages()``)."""
         for entry in self._reader.indexes[conn.id]:
-            yield BagMessage(conn, entry.time, entry, self.payload(conn, entry), self)
+            yield BagMessage(conn, entry.time, entry, self.payload(conn, entry))
 
     def payload(self, conn: Connection, entry: IndexData) -> np.ndarray:
-        """The serialised message of ``conn`` that index ``entry`` points at, as a fresh array."""
+        """The serialised message of ``conn`` that index ``entry`` points at (read-only view)."""
         chunk = self._chunk(entry.chunk_pos)
         pos = entry.offset
         while True:
@@ -162,7 +154,15 @@ class IndexedMessageReader:
             )
         return chunk.read(data_pos, data_len)
 
-    def _record(self, chunk: _FileChunk | _MemoryChunk, pos: int) -> tuple[dict[bytes, bytes], int, int]:
+    def close(self) -> None:
+        """Drop the file mapping (payloads still in use keep it until they are gone)."""
+        self._cache.clear()
+        if self._map is not None:
+            with contextlib.suppress(BufferError):  # arrays view it: it closes with the last one
+                self._map.close()
+            self._map = None
+
+    def _record(self, chunk: _MappedChunk | _MemoryChunk, pos: int) -> tuple[dict[bytes, bytes], int, int]:
         """(header fields, data position, data length) of the record at chunk offset ``pos``."""
         head = chunk.peek(pos, self.config.head_bytes)
         if len(head) < 4:
@@ -186,13 +186,15 @@ class IndexedMessageReader:
             )
         return _header_fields(head[4 : 4 + header_len]), data_pos, data_len
 
-    def _chunk(self, chunk_pos: int) -> _FileChunk | _MemoryChunk:
+    def _chunk(self, chunk_pos: int) -> _MappedChunk | _MemoryChunk:
         if self._reader.bio is None:  # closed: its file descriptor may be another file's by now
             raise ReaderError("Reader is not open.")
         fd = self._reader.bio.fileno()
         chunk = self._reader.chunks[chunk_pos]
         if chunk.decompressor is _NO_COMPRESSION:
-            return _FileChunk(fd, chunk)
+            if self._map is None:
+                self._map = mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
+            return _MappedChunk(self._map, chunk)
         cached = self._cache.get(chunk_pos)
         if cached is not None:
             self._cache.move_to_end(chunk_pos)

@@ -18,8 +18,8 @@ numbers are never assumed. Messages are decoded with the definitions the bag its
 Everything is lazy: opening reads the bag index and the few metadata messages; frames are read
 and decoded one at a time while iterating, so a 10-minute 30 fps recording is never in memory.
 Messages are read by the bag index (:mod:`~lerobot_handshadow.convert.bag_chunks`): a stream's
-frames are read without reading the other stream's, and an image is decoded in place in the
-buffer its message was read into (no copy) when its pixels need no conversion.
+frames are read without reading the other stream's, and an image needing no conversion is a
+read-only view of the recording's bytes (no copy; only the pixels used are ever read).
 """
 
 from __future__ import annotations
@@ -407,13 +407,6 @@ class RealSenseRecording:
     def _corrupt(self, conn: Connection, err: ReaderError) -> RecordingError:
         return self._error(f"corrupt data while reading {conn.topic} ({err}); copy or record it again")
 
-    def _take(self, message: BagMessage) -> np.ndarray:
-        """``message.take()`` (a message taken again is read again), errors naming the recording."""
-        try:
-            return message.take()
-        except ReaderError as err:
-            raise self._corrupt(message.conn, err) from None
-
     def _frames(self, stream: StreamTopics) -> Iterator[tuple[float, BagMessage]]:
         """(capture time in s, undecoded Image message) of every frame of ``stream``."""
         assert stream.data is not None
@@ -430,11 +423,11 @@ class RealSenseRecording:
                 yield message.t_ns * 1e-9, message
 
     def _image(self, message: BagMessage, stream: StreamTopics, intr: Intrinsics) -> tuple[Any, np.ndarray]:
-        """Deserialise an Image and return it with its (height, step) byte rows, a view of the
-        message buffer (taken from ``message``: writable, and the caller's alone)."""
+        """Deserialise an Image and return it with its (height, step) byte rows, a read-only view of
+        the message buffer."""
         assert stream.data is not None
         try:
-            msg = self._typestore.deserialize_ros1(memoryview(self._take(message)), stream.data.msgtype)
+            msg = self._typestore.deserialize_ros1(memoryview(message.payload), stream.data.msgtype)
         except Exception as err:  # rosbags' deserialiser raises several error types on bad bytes
             raise self._error(f"corrupt image message in {stream.data.topic}: {err}") from None
         if (msg.width, msg.height) != (intr.width, intr.height):
@@ -450,7 +443,8 @@ class RealSenseRecording:
         return msg, data[: msg.step * msg.height].reshape(msg.height, msg.step)
 
     def _decode_color(self, message: BagMessage) -> np.ndarray:
-        """Undecoded colour Image message → (H, W, 3) uint8 RGB (writable, independent)."""
+        """Undecoded colour Image message → (H, W, 3) uint8 RGB, read-only (a view of the recording
+        where no conversion is needed, so that all frames behave alike)."""
         intr = self.color_intrinsics
         msg, rows = self._image(message, self._color, intr)
         encoding = COLOR_ENCODINGS.get(str(msg.encoding).lower())
@@ -458,15 +452,17 @@ class RealSenseRecording:
         if encoding in ("rgb8", "bgr8", "rgba8", "bgra8"):
             channels = 4 if encoding.endswith("a8") else 3
             pixels = rows[:, : w * channels].reshape(h, w, channels)
-            # rgb8 without row padding is the message buffer itself; other layouts are copied.
-            return np.ascontiguousarray(pixels[..., 2::-1] if encoding.startswith("bgr") else pixels[..., :3])
+            # rgb8 without row padding is the message buffer itself; other layouts are converted.
+            return _read_only(
+                np.ascontiguousarray(pixels[..., 2::-1] if encoding.startswith("bgr") else pixels[..., :3])
+            )
         if encoding in ("yuyv", "uyvy"):
             code = cv2.COLOR_YUV2RGB_YUYV if encoding == "yuyv" else cv2.COLOR_YUV2RGB_UYVY
-            return cv2.cvtColor(np.ascontiguousarray(rows[:, : 2 * w].reshape(h, w, 2)), code)
+            return _read_only(cv2.cvtColor(np.ascontiguousarray(rows[:, : 2 * w].reshape(h, w, 2)), code))
         raise self._error(f"{self._color.prefix}: colour frame encoding {msg.encoding!r} is not supported")
 
     def _decode_depth(self, message: BagMessage) -> np.ndarray:
-        """Undecoded depth Image message → (H, W) uint16 raw codes (0 = no depth), writable, independent."""
+        """Undecoded depth Image message → (H, W) uint16 raw codes (0 = no depth), read-only."""
         intr = self.depth_intrinsics
         msg, rows = self._image(message, self._depth, intr)
         if str(msg.encoding).lower() not in DEPTH_ENCODINGS:
@@ -474,9 +470,9 @@ class RealSenseRecording:
                 f"{self._depth.prefix}: depth frame encoding {msg.encoding!r} is not z16/mono16"
             )
         dtype = ">u2" if msg.is_bigendian else "<u2"
-        codes = np.ascontiguousarray(rows[:, : 2 * intr.width]).view(dtype).astype(np.uint16, copy=False)
-        # The message buffer itself, unless byte-swapped or (odd header length) at an odd address.
-        return np.require(codes, requirements=["ALIGNED", "WRITEABLE"])
+        # The message buffer itself unless byte-swapped: numpy reads uint16 at an odd address too.
+        codes = np.ascontiguousarray(rows[:, : 2 * intr.width]).view(dtype)
+        return _read_only(codes.astype(np.uint16, copy=False))
 
     @cached_property
     def aligner(self) -> DepthAligner:
@@ -495,7 +491,8 @@ class RealSenseRecording:
         """Frames on the constant-rate timeline ``t_s = k / fps`` (default: the colour stream's rate).
 
         Each frame has its colour image and, with ``with_depth``, the depth frame nearest in time:
-        raw in ``depth_raw``, and aligned to the colour image in ``depth_m`` when ``align``.
+        raw in ``depth_raw``, and aligned to the colour image in ``depth_m`` when ``align``. The
+        images are read-only and stay valid after the recording is closed.
         """
         timeline = ConstantRateTimeline(fps or self.color_fps)
         depth_frames = self._frames(self._depth) if with_depth else None
@@ -523,6 +520,7 @@ class RealSenseRecording:
 
     def close(self) -> None:
         if self._reader.bio is not None:
+            self._payloads.close()
             self._reader.close()
 
     def __enter__(self) -> Self:
@@ -540,3 +538,9 @@ class RealSenseRecording:
             f"@ {self.color_fps:g} Hz × {self.n_color_frames}, depth {d.width}x{d.height} "
             f"@ {self.depth_fps:g} Hz × {self.n_depth_frames}, {self.duration_s:.2f} s)"
         )
+
+
+def _read_only(image: np.ndarray) -> np.ndarray:
+    """``image``, marked read-only: frames are views of the recording or look like them."""
+    image.flags.writeable = False
+    return image
