@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import mmap
 import tracemalloc
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from lerobot_handshadow.convert.align import DepthAligner
 from lerobot_handshadow.convert.bag_chunks import IndexedMessageReader, MessageReaderConfig
-from lerobot_handshadow.convert.bag_reader import RecordingError, open_recording
+from lerobot_handshadow.convert.bag_reader import BagReaderConfig, RecordingError, open_recording
 from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.timeline import ConstantRateTimeline
 from lerobot_handshadow.types import Intrinsics, RGBDFrame, RigidTransform
@@ -241,6 +242,38 @@ def test_iteration_memory_is_flat_in_recording_length(compression: str, tmp_path
     frame_bytes = SMALL_COLOR.width * SMALL_COLOR.height * 3 + SMALL_DEPTH.width * SMALL_DEPTH.height * 2
     assert peaks[1] < 1.3 * peaks[0], peaks
     assert peaks[1] < 100 * frame_bytes, (peaks, 100 * frame_bytes)  # less than holding the recording
+
+
+def test_the_mapped_file_stays_resident_only_near_the_reading_position(tmp_path: Path) -> None:
+    """Frames are views of the memory-mapped file: pages far behind the reader are given back, so
+    the resident size stays flat, and a frame whose pages were given back still reads correctly."""
+    psutil = pytest.importorskip("psutil")
+    big_color = Intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    big_depth = Intrinsics(640, 480, 380.0, 380.0, 319.5, 239.5)
+    n = 120  # 1.5 MB per frame: a 180 MB recording
+    path = tmp_path / "long.bag"
+    with RealSenseBagWriter(path, big_color, big_depth, BASELINE, 0.001, color_fps=30, depth_fps=30) as w:
+        for k in range(n):
+            w.add_depth(k / 30, depth_frame(k, big_depth))
+            w.add_color(k / 30, color_frame(k, big_color))
+    window = 16 * 2**20
+    config = BagReaderConfig(messages=MessageReaderConfig(mapped_behind_bytes=window))
+    process = psutil.Process()
+    with open_recording(path, config) as rec:
+        frames = []
+        for frame in rec.iter_frames(align=False):
+            frame.color_rgb.reshape(-1)[:: mmap.PAGESIZE].max()  # touch every page, as a copy would
+            frame.depth_raw.reshape(-1)[:: mmap.PAGESIZE // 2].max()
+            frames.append(frame)
+            if frame.index == 20:
+                resident_early = process.memory_info().rss
+        resident_late = process.memory_info().rss
+    growth_mb = (resident_late - resident_early) / 2**20
+    # without the release it would grow by the 150 MB read since frame 20
+    assert growth_mb < 48, f"resident memory grew by {growth_mb:.0f} MB over 100 frames"
+    for frame in frames[::17]:  # long given back, still the recording's pixels
+        assert frame_index(frame.color_rgb) == frame.index % 80  # the red channel cycles
+        assert int(frame.depth_raw[0, 0]) == 1000 + frame.index
 
 
 def test_roi_alignment_through_the_recording_aligner(tmp_path: Path) -> None:

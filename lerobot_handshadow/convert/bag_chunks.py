@@ -44,12 +44,18 @@ class MessageReaderConfig:
     """Bytes read first at a record (its header and data length; a longer header costs a second read)."""
     cached_chunks: int = 2
     """Decompressed chunks kept (two cover the colour and depth streams of one time window)."""
+    mapped_behind_bytes: int = 384 * 2**20
+    """How far behind the latest message read the file stays mapped into the process. Pages further
+    back go back to the page cache (a payload still in use there reads them again when touched), so
+    the process's resident memory stays flat in recording length. Covers the frames pass 1 buffers
+    (≈ 270 MB with two detectors on 60-frame chunks)."""
 
     def __post_init__(self) -> None:
-        if self.head_bytes < 8 or self.cached_chunks < 1:
+        if self.head_bytes < 8 or self.cached_chunks < 1 or self.mapped_behind_bytes < 0:
             raise ValueError(
-                f"MessageReaderConfig: head_bytes={self.head_bytes} (need ≥ 8) and "
-                f"cached_chunks={self.cached_chunks} (need ≥ 1)"
+                f"MessageReaderConfig: head_bytes={self.head_bytes} (need ≥ 8), "
+                f"cached_chunks={self.cached_chunks} (need ≥ 1) and "
+                f"mapped_behind_bytes={self.mapped_behind_bytes} (need ≥ 0)"
             )
 
 
@@ -120,6 +126,8 @@ class IndexedMessageReader:
         self._reader = reader
         self._cache: OrderedDict[int, _MemoryChunk] = OrderedDict()
         self._map: mmap.mmap | None = None
+        self._released = 0
+        """File offset below which the mapping has been given back (page-aligned)."""
 
     def messages(self, conn: Connection) -> Iterator[BagMessage]:
         """Every message of ``conn`` in record-time order (the order of rosbags' ``messages()``)."""
@@ -152,7 +160,21 @@ class IndexedMessageReader:
             raise ReaderError(
                 f"record time {sec * 10**9 + nsec} ns does not match the index ({entry.time} ns)"
             )
+        if isinstance(chunk, _MappedChunk):
+            self._release_behind(chunk.start + data_pos)
         return chunk.read(data_pos, data_len)
+
+    def _release_behind(self, offset: int) -> None:
+        """Give the pages more than ``mapped_behind_bytes`` before file ``offset`` back to the page
+        cache, in steps of an eighth of that (few calls); a pass that starts again starts afresh."""
+        assert self._map is not None
+        if offset < self._released:
+            self._released = 0
+        behind = self.config.mapped_behind_bytes
+        end = (offset - behind) // mmap.PAGESIZE * mmap.PAGESIZE
+        if end - self._released > behind // 8:
+            self._map.madvise(mmap.MADV_DONTNEED, self._released, end - self._released)
+            self._released = end
 
     def close(self) -> None:
         """Drop the file mapping (payloads still in use keep it until they are gone)."""
