@@ -41,7 +41,7 @@ LAYOUTS = {
     "2 detectors (default: 60-frame chunks, 8 warm-up, 1 px hand-off)": ObserveConfig(),
     "2 detectors, 2 px hand-off": ObserveConfig(handoff_tolerance_px=2.0),
     "2 detectors, 90-frame chunks": ObserveConfig(chunk_frames=90),
-    "2 detectors, hand-off unchecked (tolerance ∞)": ObserveConfig(handoff_tolerance_px=math.inf),
+    "2 detectors, tolerance ∞ (only a lost hand re-detected)": ObserveConfig(handoff_tolerance_px=math.inf),
 }
 """Pass-1 layouts compared; the first is the reference."""
 

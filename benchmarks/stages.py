@@ -28,6 +28,7 @@ time is the steadier number. Prints a markdown table and writes ``outputs/bench/
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import mmap
 import shutil
@@ -102,8 +103,13 @@ def hand_roi_px(uv_px: np.ndarray, margin_px: int, width: int, height: int) -> t
 
 
 def load_frames(bag: Path, fps: float) -> list[RGBDFrame]:
+    """The decoded frames, copied out of the memory-mapped recording: the stages timed on them do not
+    pay for reading the file (the decode stage does)."""
     with open_recording(bag) as rec:
-        return list(rec.iter_frames(fps=fps, with_depth=True, align=False))
+        return [
+            dataclasses.replace(f, color_rgb=f.color_rgb.copy(), depth_raw=f.depth_raw.copy())
+            for f in rec.iter_frames(fps=fps, with_depth=True, align=False)
+        ]
 
 
 PAGE_BYTES = mmap.PAGESIZE

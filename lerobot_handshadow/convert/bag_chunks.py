@@ -44,11 +44,11 @@ class MessageReaderConfig:
     """Bytes read first at a record (its header and data length; a longer header costs a second read)."""
     cached_chunks: int = 2
     """Decompressed chunks kept (two cover the colour and depth streams of one time window)."""
-    mapped_behind_bytes: int = 384 * 2**20
-    """How far behind the latest message read the file stays mapped into the process. Pages further
-    back go back to the page cache (a payload still in use there reads them again when touched), so
-    the process's resident memory stays flat in recording length. Covers the frames pass 1 buffers
-    (≈ 270 MB with two detectors on 60-frame chunks)."""
+    mapped_behind_bytes: int = 128 * 2**20
+    """How far behind the latest message read the file stays mapped into the process. Every eighth
+    of this, all pages further back go back to the page cache, so the resident memory stays flat in
+    recording length; a payload still in use there reads its pages again when touched (once, for a
+    frame touched once: pass 1's chunk buffers, ≈ 280 MB behind, are)."""
 
     def __post_init__(self) -> None:
         if self.head_bytes < 8 or self.cached_chunks < 1 or self.mapped_behind_bytes < 0:
@@ -127,7 +127,7 @@ class IndexedMessageReader:
         self._cache: OrderedDict[int, _MemoryChunk] = OrderedDict()
         self._map: mmap.mmap | None = None
         self._released = 0
-        """File offset below which the mapping has been given back (page-aligned)."""
+        """File offset up to which the mapping was last given back (page-aligned)."""
 
     def messages(self, conn: Connection) -> Iterator[BagMessage]:
         """Every message of ``conn`` in record-time order (the order of rosbags' ``messages()``)."""
@@ -165,15 +165,16 @@ class IndexedMessageReader:
         return chunk.read(data_pos, data_len)
 
     def _release_behind(self, offset: int) -> None:
-        """Give the pages more than ``mapped_behind_bytes`` before file ``offset`` back to the page
-        cache, in steps of an eighth of that (few calls); a pass that starts again starts afresh."""
+        """Give every page more than ``mapped_behind_bytes`` before file ``offset`` back to the page
+        cache (also those touched again since the last time; unmapped ranges cost nothing), in steps
+        of an eighth of that; a pass that starts again starts afresh."""
         assert self._map is not None
         if offset < self._released:
             self._released = 0
         behind = self.config.mapped_behind_bytes
         end = (offset - behind) // mmap.PAGESIZE * mmap.PAGESIZE
         if end - self._released > behind // 8:
-            self._map.madvise(mmap.MADV_DONTNEED, self._released, end - self._released)
+            self._map.madvise(mmap.MADV_DONTNEED, 0, end)
             self._released = end
 
     def close(self) -> None:
