@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
@@ -36,26 +38,30 @@ def video_frames(hand_video: Path) -> list[RGBDFrame]:
     return frames
 
 
-def _detectors(model: Path, count: int) -> list[MediaPipeHandDetector]:
+@contextlib.contextmanager
+def _detectors(model: Path, count: int) -> Iterator[list[MediaPipeHandDetector]]:
+    """``count`` fresh MediaPipe trackers (one hand), closed afterwards."""
     config = MediaPipeDetectorConfig(model_path=str(model), num_hands=1)
-    return [MediaPipeHandDetector(config) for _ in range(count)]
+    with contextlib.ExitStack() as stack:
+        yield [stack.enter_context(MediaPipeHandDetector(config)) for _ in range(count)]
+
+
+@pytest.fixture
+def two_detectors(hand_model_path: Path) -> Iterator[list[MediaPipeHandDetector]]:
+    with _detectors(hand_model_path, 2) as detectors:
+        yield detectors
 
 
 @pytest.fixture(scope="module")
 def sequential(video_frames: list[RGBDFrame], hand_model_path: Path) -> list[list[HandDetection]]:
-    (detector,) = _detectors(hand_model_path, 1)
-    with detector:
+    with _detectors(hand_model_path, 1) as (detector,):
         return [detector.detect(f.color_rgb, f.t_s) for f in video_frames]
 
 
 def _stitched(frames: list[RGBDFrame], model: Path, tolerance_px: float) -> tuple[list, ChunkedDetection]:
-    detectors = _detectors(model, 2)
-    try:
+    with _detectors(model, 2) as detectors:
         chunked = ChunkedDetection(iter(frames), detectors, CHUNK_FRAMES, WARMUP_FRAMES, tolerance_px)
         out = list(chunked)
-    finally:
-        for detector in detectors:
-            detector.close()
     assert [frame for frame, _ in out] == frames  # every frame once, in order
     return [detections for _, detections in out], chunked
 
@@ -106,39 +112,28 @@ def test_detections_agree_needs_the_same_hands_within_tolerance(sequential: list
 
 
 def test_a_detector_error_reaches_the_caller_and_stops_the_workers(
-    video_frames: list[RGBDFrame], hand_model_path: Path
+    video_frames: list[RGBDFrame], two_detectors: list[MediaPipeHandDetector]
 ) -> None:
     frames = list(video_frames[:70])
     bad = frames[40]
     frames[40] = RGBDFrame(bad.index, bad.t_s, bad.color_rgb[..., 0], None, bad.t_s, bad.t_s)  # not RGB
-    detectors = _detectors(hand_model_path, 2)
-    try:
-        with pytest.raises(ValueError, match=r"must be an \(H, W, 3\) uint8 RGB image"):
-            list(ChunkedDetection(iter(frames), detectors, CHUNK_FRAMES, WARMUP_FRAMES, 1.0))
-    finally:
-        for detector in detectors:
-            detector.close()
+    with pytest.raises(ValueError, match=r"must be an \(H, W, 3\) uint8 RGB image"):
+        list(ChunkedDetection(iter(frames), two_detectors, CHUNK_FRAMES, WARMUP_FRAMES, 1.0))
 
 
-def test_closing_early_stops_the_workers(video_frames: list[RGBDFrame], hand_model_path: Path) -> None:
-    detectors = _detectors(hand_model_path, 2)
-    try:
-        iterator = iter(ChunkedDetection(iter(video_frames), detectors, CHUNK_FRAMES, WARMUP_FRAMES, 1.0))
-        first = [next(iterator) for _ in range(5)]
-        iterator.close()  # returns only once both workers have stopped
-        assert [frame.index for frame, _ in first] == [0, 1, 2, 3, 4]
-    finally:
-        for detector in detectors:
-            detector.close()
+def test_closing_early_stops_the_workers(
+    video_frames: list[RGBDFrame], two_detectors: list[MediaPipeHandDetector]
+) -> None:
+    iterator = iter(ChunkedDetection(iter(video_frames), two_detectors, CHUNK_FRAMES, WARMUP_FRAMES, 1.0))
+    first = [next(iterator) for _ in range(5)]
+    iterator.close()  # returns only once both workers have stopped
+    assert [frame.index for frame, _ in first] == [0, 1, 2, 3, 4]
 
 
-def test_bad_layouts_are_refused(video_frames: list[RGBDFrame], hand_model_path: Path) -> None:
-    detectors = _detectors(hand_model_path, 2)
-    try:
-        with pytest.raises(ValueError, match="at least 2 detectors"):
-            ChunkedDetection(iter(video_frames), detectors[:1], CHUNK_FRAMES, WARMUP_FRAMES, 1.0)
-        with pytest.raises(ValueError, match="1 <= warmup_frames < chunk_frames"):
-            ChunkedDetection(iter(video_frames), detectors, CHUNK_FRAMES, CHUNK_FRAMES, 1.0)
-    finally:
-        for detector in detectors:
-            detector.close()
+def test_bad_layouts_are_refused(
+    video_frames: list[RGBDFrame], two_detectors: list[MediaPipeHandDetector]
+) -> None:
+    with pytest.raises(ValueError, match="at least 2 detectors"):
+        ChunkedDetection(iter(video_frames), two_detectors[:1], CHUNK_FRAMES, WARMUP_FRAMES, 1.0)
+    with pytest.raises(ValueError, match="1 <= warmup_frames < chunk_frames"):
+        ChunkedDetection(iter(video_frames), two_detectors, CHUNK_FRAMES, CHUNK_FRAMES, 1.0)
