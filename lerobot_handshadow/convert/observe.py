@@ -39,8 +39,9 @@ class ObserveConfig:
 
     detect_workers: int = 2
     """Detector instances run in parallel, one per CPU core (1 = one detector, strictly sequential).
-    With 2, pass 1 runs ≈ 1.7× as fast on two cores; chunks are stitched only where two trackers
-    agree, so the track matches the sequential one within ``handoff_tolerance_px`` at each seam."""
+    With 2, pass 1 on a real hand runs ≈ 1.9× as fast on two cores (README, Performance); chunks are
+    stitched only where two trackers agree, so the track matches the sequential one within
+    ``handoff_tolerance_px`` at each seam, and where they do not, it is the sequential track."""
     chunk_frames: int = 60
     """Timeline frames per chunk handed to one detector (2 s at 30 fps)."""
     warmup_frames: int = 8
