@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
-import sys
 import tempfile
 from pathlib import Path
 
-from lerobot_handshadow.convert.writer_process import warm_writer
+from lerobot_handshadow.convert.writer_process import exit_now, warm_writer
 
 logger = logging.getLogger("lerobot_handshadow.convert")
 
@@ -182,9 +180,4 @@ def _convert(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
-    code = main()
-    # All written, joined and printed: skip the interpreter's teardown (≈ 0.2 s with MediaPipe loaded).
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    exit_now(main())

@@ -20,7 +20,6 @@ import contextlib
 import logging
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -29,7 +28,7 @@ from dataclasses import dataclass
 from functools import partial
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -39,7 +38,7 @@ from lerobot_handshadow.convert.config import OutputConfig
 from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, SimView, camera_images, dataset_features
 from lerobot_handshadow.convert.errors import ConversionError
 from lerobot_handshadow.convert.frame_gate import Fate, FrameGate
-from lerobot_handshadow.convert.writer_process import WriterProcess, take_warm
+from lerobot_handshadow.convert.writer_process import WriterProcess, exit_now, take_warm
 
 if TYPE_CHECKING:
     from lerobot_handshadow.convert.video_encoder import VideoEncoder
@@ -225,7 +224,7 @@ def child_main(conn: Connection, progress: bool, log_level: int) -> None:
         kind, args = "stop", []
     if kind != "spec":  # never given a dataset: nothing to write, nothing to wait for
         conn.close()
-        _exit_now()
+        exit_now(0)
     (spec,) = args
     writer = _DatasetWriter(spec)
     # Videos (and the encoder threads they start) yield to detection; importing LeRobot does not,
@@ -272,15 +271,7 @@ def child_main(conn: Connection, progress: bool, log_level: int) -> None:
         with contextlib.suppress(OSError):
             report("closed")
         conn.close()
-    _exit_now()  # all written and reported
-
-
-def _exit_now() -> NoReturn:
-    """End the writer process without the interpreter's teardown (≈ 1 s with torch loaded)."""
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+    exit_now(0)  # all written and reported
 
 
 def _import_lerobot() -> None:

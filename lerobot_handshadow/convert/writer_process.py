@@ -12,8 +12,11 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing
+import os
+import sys
 from collections.abc import Iterator
 from multiprocessing.connection import Connection
+from typing import NoReturn
 
 
 class WriterProcess:
@@ -70,6 +73,15 @@ def take_warm(progress: bool) -> WriterProcess | None:
             _warm.remove(process)
             return process
     return None
+
+
+def exit_now(code: int) -> NoReturn:
+    """End this process once everything is written, joined and reported: logs and streams flushed,
+    the interpreter's teardown skipped (≈ 0.2 s with MediaPipe loaded, ≈ 1 s with torch)."""
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _child_entry(conn: Connection, progress: bool, log_level: int) -> None:
