@@ -90,7 +90,7 @@ def write_json(name: str, payload: dict) -> Path:
 def host_speed_ms(frames: int = 120) -> float:
     """MediaPipe's ms/frame (one hand, VIDEO mode) on the rendered sample's first ``frames`` frames,
     after 20 of warm-up: a yardstick of how fast the (shared) host is right now. 11.9 ms on this
-    project's VM in a quiet spell, 17–19 ms while other tenants loaded its host."""
+    project's VM in a quiet spell, 14–25 ms while other tenants loaded its host."""
     from lerobot_handshadow.convert.bag_reader import open_recording
     from lerobot_handshadow.convert.hands.mediapipe_detector import (
         MediaPipeDetectorConfig,
