@@ -6,8 +6,8 @@ Each stage runs alone over every frame of a recording (default: the rendered 10 
 * bag decode: colour + depth messages → arrays on the constant-rate timeline (``iter_frames``),
   with the first read of the colour pixels from the page cache;
 * detection: MediaPipe VIDEO mode, ``num_hands`` 1 (default) and 2; hand selection;
-* depth alignment in the 21 landmark windows (default); for reference the hand's bounding box
-  (with and without ``refine``) and the full frame;
+* depth alignment in the 21 landmark windows, as pass 1 batches it (default) and one frame per call;
+  for reference the hand's bounding box (with and without ``refine``) and the full frame;
 * deprojection (window-median depth, MCP fallback, 50 % rule);
 * offline retargeting: landmark bridging + smoothing, target pose, gripper, IK (warm-started),
   joint smoothing + limits, follower units (each timed over the whole track, divided by frames);
@@ -311,8 +311,17 @@ def main() -> None:
         raise SystemExit(f"{bag}: MediaPipe found no hand; cannot time alignment and deprojection")
     rois = [hand_roi_px(h.uv_px, config.deproject.window_px, intr.width, intr.height) for _, h in seen]
     window = config.deproject.window_px
-    results["depth alignment in the 21 landmark windows (default)"] = median_timing(repeat(lambda: [
-        aligner.align_window_stack(f.depth_raw, h.uv_px, window) for f, h in seen], args.repeats), len(seen))
+    batch = config.observe.align_batch_frames
+
+    def align_batches(frames_per_call: int) -> list[np.ndarray]:
+        parts = (seen[k : k + frames_per_call] for k in range(0, len(seen), frames_per_call))
+        return [aligner.align_window_stacks([f.depth_raw for f, _ in part],
+                                            np.stack([h.uv_px for _, h in part]), window) for part in parts]
+
+    results[f"depth alignment in the 21 landmark windows, {batch} frames per call (default)"] = median_timing(
+        repeat(lambda: align_batches(batch), args.repeats), len(seen))
+    results["depth alignment in the 21 landmark windows, 1 frame per call (reference)"] = median_timing(
+        repeat(lambda: align_batches(1), args.repeats), len(seen))
     fast = DepthAligner(aligner.depth_intr, aligner.color_intr, aligner.depth_to_color, aligner.depth_units_m,
                         AlignConfig(refine=False))
     for name, al, full in (("ROI depth alignment, hand box (reference)", aligner, False),

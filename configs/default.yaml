@@ -108,6 +108,7 @@ landmark_smoothing:
   one_euro_d_cutoff_hz: 1.0
   one_euro_min_cutoff_hz: 1.0
 observe:
+  align_batch_frames: 8
   chunk_frames: 60
   detect_workers: 2
   handoff_tolerance_px: 1.0

@@ -358,6 +358,31 @@ def test_window_alignment_equals_full_frame_for_other_geometries(
     assert _check_windows(aligner, raw, aligner.align(raw), 5) > 100
 
 
+@pytest.mark.parametrize("window_px", [5, 3])
+def test_window_alignment_of_several_frames_at_once_equals_each_frame_alone(
+    plane_alignment: tuple[DepthAligner, np.ndarray, np.ndarray],
+    box_alignment: tuple[DepthAligner, np.ndarray, np.ndarray],
+    window_px: int,
+) -> None:
+    """Frames of different depth images (a tilted plane with a hole, a box before a wall: different
+    depth boxes and box sizes) aligned in one call give each frame's own windows bit for bit, with
+    frames whose landmarks are missing, partly missing or off the image in between."""
+    aligner, plane_raw, _ = plane_alignment
+    _, box_raw, _ = box_alignment
+    sets = _landmark_sets(np.random.default_rng(7), aligner.color_intr)
+    raws = [(plane_raw, box_raw)[k % 2] for k in range(len(sets))]
+    expected = [aligner.align_window_stack(raw, uv, window_px) for raw, uv in zip(raws, sets, strict=True)]
+    assert sum(np.count_nonzero(e) for e in expected) > 500
+    batched = aligner.align_window_stacks(raws, np.stack(sets), window_px)
+    assert batched.shape == (len(sets), 21, window_px, window_px) and batched.dtype == np.float32
+    for k, e in enumerate(expected):
+        np.testing.assert_array_equal(batched[k], e, err_msg=f"frame {k}")
+    nothing = np.full((2, 21, 2), np.nan)
+    assert np.count_nonzero(aligner.align_window_stacks([box_raw, plane_raw], nothing, window_px)) == 0
+    with pytest.raises(ValueError, match=r"\(F, N, 2\)"):
+        aligner.align_window_stacks([box_raw], np.stack(sets[:2]), window_px)
+
+
 def test_window_alignment_of_no_landmark_is_empty(
     box_alignment: tuple[DepthAligner, np.ndarray, np.ndarray],
 ) -> None:

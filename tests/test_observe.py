@@ -11,8 +11,10 @@ from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig, HandS
 from lerobot_handshadow.convert.observe import ObserveConfig, observe_hand
 
 
-def _observe(converted_dataset, workers: int):
-    config = ObserveConfig(detect_workers=workers, chunk_frames=7, warmup_frames=2)
+def _observe(converted_dataset, workers: int, align_batch_frames: int = 8, on_frame=None):
+    config = ObserveConfig(
+        detect_workers=workers, chunk_frames=7, warmup_frames=2, align_batch_frames=align_batch_frames
+    )
     detectors = [ReplayDetector(converted_dataset.landmarks) for _ in range(workers)]
     with open_recording(converted_dataset.bag) as recording:
         return observe_hand(
@@ -23,6 +25,7 @@ def _observe(converted_dataset, workers: int):
             converted_dataset.fps,
             progress=False,
             config=config,
+            on_frame=on_frame,
         )
 
 
@@ -57,3 +60,17 @@ def test_window_alignment_deprojects_like_the_full_frame(converted_dataset) -> N
             assert obs.hand_accepted[k] == full.accepted
             checked += 1
     assert checked >= 10
+
+
+def test_frames_aligned_in_batches_give_the_frame_by_frame_result_and_callbacks_in_order(
+    converted_dataset,
+) -> None:
+    """Batches of 5 (not dividing the frame count, one batch holding the frames without a hand)
+    give what one frame at a time gives, and ``on_frame`` sees every frame once, in order."""
+    calls: list[tuple[int, bool]] = []
+    one = _observe(converted_dataset, 1, align_batch_frames=1)
+    five = _observe(converted_dataset, 1, align_batch_frames=5, on_frame=lambda k, ok: calls.append((k, ok)))
+    assert len(one.t_s) % 5 != 0
+    for name in ("t_s", "uv_px", "detected", "p_cam_m", "landmark_valid", "hand_accepted"):
+        np.testing.assert_array_equal(getattr(five, name), getattr(one, name), err_msg=name)
+    assert calls == [(k, bool(ok)) for k, ok in enumerate(one.hand_accepted)]

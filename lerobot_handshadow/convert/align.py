@@ -23,6 +23,7 @@ Lens distortion: :mod:`lerobot_handshadow.convert.lens`.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -191,7 +192,8 @@ class DepthAligner:
             reach = self._reach[:, v0:v1, u0:u1]
             bounds = np.concatenate([reach.min(axis=(1, 2)), reach.max(axis=(1, 2))])[:, None]
         target_px = np.array([[u0], [v0]], dtype=np.int32)
-        out[v0:v1, u0:u1] = self._align_rects(depth_raw, bounds, target_px, (v1 - v0, u1 - u0))
+        sources = _Sources([depth_raw], [1])
+        out[v0:v1, u0:u1] = self._align_rects(sources, bounds, target_px, (v1 - v0, u1 - u0))
         return out
 
     def align_windows(self, depth_raw: np.ndarray, uv_px: np.ndarray, window_px: int) -> np.ndarray:
@@ -201,14 +203,14 @@ class DepthAligner:
         ``uv_px`` (N, 2) colour pixel coordinates (NaN rows are ignored); windows are clipped to the
         image. Inside the windows the result equals the full-frame :meth:`align`; elsewhere it is 0.
         """
-        stack, usable, first_px = self._window_stack(depth_raw, uv_px, window_px)
+        stack, usable, first_px = self._window_stack([depth_raw], _landmark_rows(uv_px)[None], window_px)
         hc, wc = self.color_intr.height, self.color_intr.width
         out = np.zeros((hc, wc), dtype=np.float32)
         offsets = np.arange(window_px)
         uu = first_px[0, :, None, None] + offsets
         vv = first_px[1, :, None, None] + offsets[:, None]
         inside = (uu >= 0) & (uu < wc) & (vv >= 0) & (vv < hc)
-        out.ravel()[(vv * wc + uu)[inside]] = stack[usable][inside]
+        out.ravel()[(vv * wc + uu)[inside]] = stack[0][usable[0]][inside]
         return out
 
     def align_window_stack(self, depth_raw: np.ndarray, uv_px: np.ndarray, window_px: int) -> np.ndarray:
@@ -219,41 +221,59 @@ class DepthAligner:
         where that pixel lies outside the image or ``uv_px[i]`` is NaN. The layout of
         ``deproject.sample_depth``'s window gather, so ``stack.reshape(N, w * w)`` can replace it.
         """
-        return self._window_stack(depth_raw, uv_px, window_px)[0]
+        return self._window_stack([depth_raw], _landmark_rows(uv_px)[None], window_px)[0][0]
+
+    def align_window_stacks(
+        self, depth_raws: Sequence[np.ndarray], uv_px: np.ndarray, window_px: int
+    ) -> np.ndarray:
+        """:meth:`align_window_stack` of F frames in one call: raw depth images ``depth_raws`` (F of
+        (Hd, Wd) uint16) and their landmarks ``uv_px`` (F, N, 2) colour pixels → (F, N, w, w) float32
+        metres, 0 = hole; ``[f]`` equals ``align_window_stack(depth_raws[f], uv_px[f], window_px)``.
+
+        All windows are splatted together, so numpy's per-call cost (most of a frame's ≈ 120 small
+        operations) is paid once per call instead of once per frame.
+        """
+        uv_px = np.asarray(uv_px, dtype=np.float64)
+        if uv_px.ndim != 3 or uv_px.shape[2] != 2 or uv_px.shape[0] != len(depth_raws):
+            raise ValueError(
+                f"uv_px must be an (F, N, 2) array of colour pixel coordinates for the F = {len(depth_raws)} "
+                f"depth images, got shape {uv_px.shape}"
+            )
+        return self._window_stack(depth_raws, uv_px, window_px)[0]
 
     def _window_stack(
-        self, depth_raw: np.ndarray, uv_px: np.ndarray, window_px: int
+        self, depth_raws: Sequence[np.ndarray], uv_px: np.ndarray, window_px: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`align_window_stack`, with (N,) which windows are a finite landmark's and overlap
-        the image, and their first colour pixels (2, K) int32 ``(u, v)``."""
-        self._check_depth(depth_raw)
-        uv_px = np.asarray(uv_px, dtype=np.float64)
-        if uv_px.ndim != 2 or uv_px.shape[1] != 2:
-            raise ValueError(
-                f"uv_px must be an (N, 2) array of colour pixel coordinates, got shape {uv_px.shape}"
-            )
+        """:meth:`align_window_stacks` of float64 ``uv_px`` (F, N, 2), with (F, N) which windows are a
+        finite landmark's and overlap the image, and their first colour pixels (2, K) int32 ``(u, v)``
+        (frame-major)."""
+        for depth_raw in depth_raws:
+            self._check_depth(depth_raw)
         if isinstance(window_px, bool) or not isinstance(window_px, int | np.integer) or not (
             window_px > 0 and window_px % 2 == 1
         ):
             raise ValueError(f"window_px must be a positive odd number of colour pixels, got {window_px!r}")
         w = int(window_px)
-        origin = np.rint(uv_px) - w // 2
+        frames, n = uv_px.shape[:2]
+        origin = np.rint(uv_px.reshape(-1, 2)) - w // 2
         inside = (origin > -w) & (origin < self._color_size)  # False for NaN
         usable = inside[:, 0] & inside[:, 1]
         count = np.count_nonzero(usable)
-        every = count == len(uv_px)
+        every = count == len(origin)
         first_px = (origin if every else origin[usable]).T.astype(np.int32)
         if count == 0:
-            return np.zeros((len(uv_px), w, w), dtype=np.float32), usable, first_px
+            return np.zeros((frames, n, w, w), dtype=np.float32), usable.reshape(frames, n), first_px
+        per_image = [n] * frames if every else usable.reshape(frames, n).sum(axis=1).tolist()
         bounds_table, box_table = self._window_table(w)
         slot_width = self.color_intr.width + w - 1
         slot = first_px[1] * slot_width + first_px[0] + (w - 1) * (slot_width + 1)
         bounds = None if bounds_table is None else bounds_table.take(slot, axis=1)
         full_box = box_table.take(slot, axis=1).reshape(2, 2, count)
-        windows = self._align_rects(depth_raw, bounds, first_px, (w, w), full_box)
+        windows = self._align_rects(_Sources(depth_raws, per_image), bounds, first_px, (w, w), full_box)
+        usable = usable.reshape(frames, n)
         if every:
-            return windows, usable, first_px
-        stack = np.zeros((len(uv_px), w, w), dtype=np.float32)
+            return windows.reshape(frames, n, w, w), usable, first_px
+        stack = np.zeros((frames, n, w, w), dtype=np.float32)
         stack[usable] = windows
         return stack, usable, first_px
 
@@ -290,36 +310,37 @@ class DepthAligner:
 
     def _align_rects(
         self,
-        depth_raw: np.ndarray,
+        sources: _Sources,
         bounds: np.ndarray | None,
         target_px: np.ndarray,
         target_shape: tuple[int, int],
         full_box: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Aligned depth (K, rows, cols) of K colour rectangles of one shape, their first pixels
-        ``target_px`` (2, K) int32 ``(u, v)`` (maybe outside the image); ``bounds`` (8, K): the
-        minimum and maximum of :attr:`_reach` over each rectangle's pixels inside the image (only
-        needed where boxes are narrowed to the depths present or ``full_box`` is not given);
+        """Aligned depth (K, rows, cols) of K colour rectangles of one shape, each in a depth image of
+        ``sources``, their first pixels ``target_px`` (2, K) int32 ``(u, v)`` (maybe outside the
+        image); ``bounds`` (8, K): the minimum and maximum of :attr:`_reach` over each rectangle's
+        pixels inside the image (only needed where boxes are narrowed to the depths present or
+        ``full_box`` is not given);
         ``full_box`` (2, 2, K): their depth boxes (first pixel, size) for the whole depth range, if known."""
         count = target_px.shape[1]
-        start, size = self._depth_boxes(depth_raw, bounds, full_box)
+        start, size = self._depth_boxes(sources, bounds, full_box)
         if size.min() <= 0:
             return np.zeros((count, *target_shape), dtype=np.float32)
         cols, rows = size.tolist()
         if count == 1:  # one large box (ROI, full frame): views
             c0, r0 = start[:, 0].tolist()
             index = None
-            raw = depth_raw[r0 : r0 + rows, c0 : c0 + cols].reshape(-1)
+            raw = sources.images[0][r0 : r0 + rows, c0 : c0 + cols].reshape(-1)
             rays = self._pixel_rays[:, r0 : r0 + rows, c0 : c0 + cols].reshape(7, -1)
         else:  # many small boxes: gathered (the rays as rows, then planes for the vectorised maths)
             index = _box_index(start, cols, rows, self.depth_intr.width)
-            raw = depth_raw.reshape(-1).take(index)
+            raw = sources.take(index, rows * cols)
             rays = np.ascontiguousarray(self._pixel_ray_rows.take(index, axis=0).T)
         values = self._splat(raw, rays, index, start, (count, rows, cols), target_px, target_shape)
         return values.reshape(count, *target_shape)
 
     def _depth_boxes(
-        self, depth_raw: np.ndarray, bounds: np.ndarray | None, full_box: np.ndarray | None
+        self, sources: _Sources, bounds: np.ndarray | None, full_box: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Equal-sized depth-image boxes holding every depth pixel (with its neighbours) that can
         land in K colour rectangles (see :meth:`_align_rects`): first for the whole valid depth
@@ -331,7 +352,7 @@ class DepthAligner:
         if not self._narrow_to_present or size.min() <= 0:
             return start, size
         cols, rows = size.tolist()
-        code = self._valid_code.take(_boxes(depth_raw, start, cols, rows)).reshape(start.shape[1], -1)
+        code = self._valid_code.take(sources.boxes(start, cols, rows)).reshape(start.shape[1], -1)
         # Windows without valid depth keep a one-depth slab (no depth pixel there can reach them);
         # code − 1 wraps the holes (0) to the largest code, out of the minimum's way.
         far = np.maximum(code.max(axis=1), self._raw_min)
@@ -520,6 +541,38 @@ class DepthAligner:
         s = num / den
         good = np.abs(s - depth_c) <= self._refine_max_rel * depth_c  # False for NaN
         return np.where(good, s, depth_c)
+
+
+def _landmark_rows(uv_px: np.ndarray) -> np.ndarray:
+    """``uv_px`` as a float64 (N, 2) array of colour pixel coordinates (else ValueError)."""
+    uv_px = np.asarray(uv_px, dtype=np.float64)
+    if uv_px.ndim != 2 or uv_px.shape[1] != 2:
+        raise ValueError(f"uv_px must be an (N, 2) array of colour pixel coordinates, got {uv_px.shape}")
+    return uv_px
+
+
+@dataclass(frozen=True)
+class _Sources:
+    """The depth images K boxes are cut from: ``counts[i]`` consecutive boxes of ``images[i]``."""
+
+    images: Sequence[np.ndarray]
+    counts: Sequence[int]
+
+    def take(self, index: np.ndarray, box_pixels: int) -> np.ndarray:
+        """The raw depth at flat pixel indices ``index`` (K · box_pixels,), box after box."""
+        if len(self.images) == 1:
+            return self.images[0].reshape(-1).take(index)
+        ends = np.cumsum(self.counts[:-1]) * box_pixels
+        return np.concatenate([image.reshape(-1).take(part)
+                               for image, part in zip(self.images, np.split(index, ends), strict=True)])
+
+    def boxes(self, start: np.ndarray, cols: int, rows: int) -> np.ndarray:
+        """(K, rows, cols) boxes with first pixels ``start`` (2, K) ``(col, row)`` (see :func:`_boxes`)."""
+        if len(self.images) == 1:
+            return _boxes(self.images[0], start, cols, rows)
+        ends = np.cumsum(self.counts[:-1])
+        return np.concatenate([_boxes(image, part, cols, rows) for image, part
+                               in zip(self.images, np.split(start, ends, axis=1), strict=True)])
 
 
 def _planes(a: np.ndarray) -> np.ndarray:

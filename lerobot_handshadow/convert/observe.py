@@ -1,9 +1,10 @@
 """Pass 1 over a recording: detect the followed hand and lift its landmarks to 3-D (camera frame).
 
 Streaming: frames are decoded in one background thread and detected in another, while this
-thread selects, aligns and deprojects the previous frame; only per-frame landmark arrays are kept
-(≈ 1 kB/frame), so memory stays flat in recording length. Depth is aligned to the colour image
-only in the landmark windows the deprojection reads (``DepthAligner.align_window_stack``).
+thread selects the hand of each frame, then aligns and deprojects a few frames at a time; only
+per-frame landmark arrays are kept (≈ 1 kB/frame), so memory stays flat in recording length. Depth
+is aligned to the colour image only in the landmark windows the deprojection reads, for
+``ObserveConfig.align_batch_frames`` frames in one call (``DepthAligner.align_window_stacks``).
 
 With several detectors (one MediaPipe instance per CPU core) the timeline is cut into chunks and
 each detector tracks every ``n``-th chunk after a short warm-up; a chunk's track is used only if it
@@ -51,6 +52,10 @@ class ObserveConfig:
     this distance of the previous chunk's (colour pixels); else that chunk is detected again."""
     prefetch_frames: int = 8
     """Decoded frames buffered ahead by the decoding thread."""
+    align_batch_frames: int = 8
+    """Frames whose landmark windows are aligned to depth in one call: numpy's per-call cost is then
+    shared (≈ 0.6 → 0.2 ms/frame, README Performance). Results, and ``on_frame``, come this many
+    frames late."""
 
     def __post_init__(self) -> None:
         if self.detect_workers < 1:
@@ -60,6 +65,8 @@ class ObserveConfig:
                 f"ObserveConfig needs 1 <= warmup_frames < chunk_frames, got {self.warmup_frames} and "
                 f"{self.chunk_frames}"
             )
+        if self.align_batch_frames < 1:
+            raise ValueError(f"ObserveConfig.align_batch_frames must be >= 1, got {self.align_batch_frames}")
         if not self.handoff_tolerance_px >= 0:
             raise ValueError(
                 f"ObserveConfig.handoff_tolerance_px must be >= 0 pixels, got {self.handoff_tolerance_px}"
@@ -108,6 +115,39 @@ def detect_frames(
     return iter(chunked), chunked.stats
 
 
+def _lift(
+    batch: list[tuple[RGBDFrame, HandDetection | None]],
+    recording: RealSenseRecording,
+    deproject: DeprojectConfig,
+    columns: dict[str, list],
+    on_frame: Callable[[int, bool], None] | None,
+) -> None:
+    """Align and deproject the chosen hands of ``batch`` (frames in timeline order), append each
+    frame's row to ``columns``, call ``on_frame``, and empty ``batch``."""
+    intr = recording.color_intrinsics
+    depths = [frame.depth_raw for frame, hand in batch if hand is not None]
+    uvs = [hand.uv_px for _, hand in batch if hand is not None]
+    windows_m = iter(recording.aligner.align_window_stacks(depths, np.stack(uvs), deproject.window_px)
+                     if uvs else ())
+    for frame, hand in batch:
+        uv = np.full((NUM_LANDMARKS, 2), np.nan)
+        p_cam = np.full((NUM_LANDMARKS, 3), np.nan)
+        ok = np.zeros(NUM_LANDMARKS, dtype=bool)
+        accepted = False
+        if hand is not None:
+            uv = hand.uv_px
+            p_cam, ok, accepted = deproject_landmarks(uv, next(windows_m), intr, deproject)
+        for key, value in zip(
+            columns,
+            (frame.t_s, frame.t_color_s, frame.t_depth_s, uv, hand is not None, p_cam, ok, accepted),
+            strict=True,
+        ):
+            columns[key].append(value)
+        if on_frame is not None:
+            on_frame(frame.index, accepted)
+    batch.clear()
+
+
 def observe_hand(
     recording: RealSenseRecording,
     detector: HandDetector | Sequence[HandDetector],
@@ -128,33 +168,19 @@ def observe_hand(
     detectors = [detector] if isinstance(detector, HandDetector) else list(detector)
     if not detectors:
         raise ValueError("observe_hand needs at least one hand detector")
-    intr = recording.color_intrinsics
-    aligner = recording.aligner
     columns: dict[str, list] = {k: [] for k in ("t", "tc", "td", "uv", "det", "p", "ok", "acc")}
     frames = prefetch(recording.iter_frames(fps=fps, with_depth=True, align=False), config.prefetch_frames)
     total = int(recording.duration_s * fps) + 1
     detected, chunk_stats = detect_frames(frames, detectors, config)
+    batch: list[tuple[RGBDFrame, HandDetection | None]] = []
     for frame, detections in tqdm(
         detected, total=total, desc=f"detect {recording.path.name}",
         unit="frame", disable=not progress
     ):
-        hand = selector.update(detections, frame.t_s)
-        uv = np.full((NUM_LANDMARKS, 2), np.nan)
-        p_cam = np.full((NUM_LANDMARKS, 3), np.nan)
-        ok = np.zeros(NUM_LANDMARKS, dtype=bool)
-        accepted = False
-        if hand is not None:
-            uv = hand.uv_px
-            depth_m = aligner.align_window_stack(frame.depth_raw, uv, deproject.window_px)
-            p_cam, ok, accepted = deproject_landmarks(uv, depth_m, intr, deproject)
-        for key, value in zip(
-            columns,
-            (frame.t_s, frame.t_color_s, frame.t_depth_s, uv, hand is not None, p_cam, ok, accepted),
-            strict=True,
-        ):
-            columns[key].append(value)
-        if on_frame is not None:
-            on_frame(frame.index, accepted)
+        batch.append((frame, selector.update(detections, frame.t_s)))
+        if len(batch) == config.align_batch_frames:
+            _lift(batch, recording, deproject, columns, on_frame)
+    _lift(batch, recording, deproject, columns, on_frame)
     if not columns["t"]:
         raise ValueError(f"{recording.path}: the recording has no frames on its timeline")
     if chunk_stats is not None:
