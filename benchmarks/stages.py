@@ -12,7 +12,8 @@ Each stage runs alone over every frame of a recording (default: the rendered 10 
 * offline retargeting: landmark bridging + smoothing, target pose, gripper, IK (warm-started),
   joint smoothing + limits, follower units (each timed over the whole track, divided by frames);
 * the writer process's second decode of the colour frames;
-* the colour video's image statistics (``FrameStats``, on the encoder thread);
+* the colour video's image statistics (``FrameStats``, on the encoder thread), of 1 frame in
+  ``output.stats_every_frames`` (default) and, for reference, of every frame;
 * dataset writing as the writer process does it: ``create``, ``add_frame`` of action and state,
   ``save_episode`` taking the finished video (``EncodedEpisode``), ``finalize``;
 * video encoding with the converter's encoder (``VideoEncoder``, statistics included) on its thread
@@ -194,7 +195,7 @@ def encode(frames: list[RGBDFrame], fps: int, output: OutputConfig, path: Path) 
     """The converter's encoder (with statistics) on the colour frames, into ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     encoder = VideoEncoder("observation.images.egocentric", path, fps, partial(rgb_encoding, output),
-                           FrameStats(3, 256), output.encoder_queue_frames)
+                           FrameStats(3, 256, output.stats_every_frames), output.encoder_queue_frames)
     for f in frames:
         encoder.put(f.color_rgb)
     return encoder.finish()
@@ -266,8 +267,8 @@ def lerobot_video_encoding(frames: list[RGBDFrame], fps: int, output: OutputConf
     return median_timing(repeat(run, repeats), len(frames))
 
 
-def image_statistics(frames: list[RGBDFrame]) -> None:
-    stats = FrameStats(3, 256)
+def image_statistics(frames: list[RGBDFrame], every_frames: int) -> None:
+    stats = FrameStats(3, 256, every_frames)
     for f in frames:
         stats.update(f.color_rgb)
     stats.result()
@@ -343,8 +344,11 @@ def main() -> None:
     ik_iterations = retarget_times.pop("_ik_iterations_mean")
     results.update(retarget_times)
     traj = rt.retarget(obs, config, load_chain(), camera_to_base(config.camera), fps)
-    results["image statistics (colour video)"] = median_timing(
-        repeat(lambda: image_statistics(frames), args.repeats), n)
+    every = config.output.stats_every_frames
+    results[f"image statistics (colour video), 1 frame in {every} (default)"] = median_timing(
+        repeat(lambda: image_statistics(frames, every), args.repeats), n)
+    results["image statistics (colour video), every frame (reference)"] = median_timing(
+        repeat(lambda: image_statistics(frames, 1), args.repeats), n)
     kept = [frames[k] for k in np.flatnonzero(traj.keep)]
     results["dataset writing (video already encoded)"] = dataset_writing(
         kept, traj.action[traj.keep], int(fps), config, args.repeats)

@@ -137,6 +137,7 @@ output:
     width: 320
     yaw_deg: 30.0
   sim_view: false
+  stats_every_frames: 3
   units: degrees
   vcodec: h264
   writer_niceness: 10

@@ -141,6 +141,23 @@ def test_statistics_are_exact_order_statistics() -> None:
     assert one.result() is None  # as LeRobot: no statistics of a single frame
 
 
+def test_statistics_of_every_kth_frame_are_those_of_the_frames_sampled() -> None:
+    frames = _frames(10, 48, 64, seed=5)
+    every_third, sampled = FrameStats(3, 256, every_frames=3), FrameStats(3, 256)
+    for frame in frames:
+        every_third.update(frame)
+    for frame in frames[::3]:  # frames 0, 3, 6, 9
+        sampled.update(frame)
+    ours, expected = every_third.result(), sampled.result()
+    assert ours is not None and expected is not None and every_third.frames == 10
+    assert ours.keys() == expected.keys()
+    for key in ours:
+        np.testing.assert_array_equal(ours[key], expected[key], err_msg=key)
+    assert ours["count"][0] == 4 * 48 * 64
+    with pytest.raises(ValueError, match="every_frames >= 1"):
+        FrameStats(3, 256, every_frames=0)
+
+
 def test_a_codec_that_fails_to_open_is_reported_with_its_options(tmp_path: Path) -> None:
     output = OutputConfig(preset="no_such_preset")
     encoder = VideoEncoder(

@@ -84,12 +84,20 @@ class OutputConfig:
     encoder_queue_frames: int = 60
     """Frames each video encoder may buffer; the writer waits while the queue is full (no frame is
     ever dropped)."""
+    stats_every_frames: int = 3
+    """The videos' image statistics (``stats.json``: per-channel mean, std, quantiles, for
+    normalisation) count every k-th frame, 10 per second at 30 fps: as many frames as LeRobot's
+    offline ``compute_episode_stats`` samples for a 10 s episode, more for longer ones, at a third of
+    the cost of every frame (README, Performance). ``1``: every frame, as LeRobot's streaming
+    encoder."""
 
     def __post_init__(self) -> None:
         if self.vcodec not in VIDEO_CODECS:
             raise ValueError(
                 f"output.vcodec {self.vcodec!r} is not supported: use one of {', '.join(VIDEO_CODECS)}"
             )
+        if self.stats_every_frames < 1:
+            raise ValueError(f"output.stats_every_frames must be >= 1, got {self.stats_every_frames}")
         if self.vcodec == "libsvtav1" and self.preset is not None and not self.preset.isdigit():
             raise ValueError(
                 f"output.preset {self.preset!r} is not a libsvtav1 preset: use 0-13 "

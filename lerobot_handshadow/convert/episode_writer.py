@@ -358,7 +358,7 @@ def _encoder(key: str, image: np.ndarray, folder: Path, spec: DatasetSpec) -> Vi
     else:
         codec = partial(rgb_encoding, output)
     levels = 1 << (8 * image.dtype.itemsize)
-    stats = FrameStats(channels=image.shape[2], levels=levels)
+    stats = FrameStats(channels=image.shape[2], levels=levels, every_frames=output.stats_every_frames)
     return VideoEncoder(key, path, spec.fps, codec, stats, output.encoder_queue_frames)
 
 

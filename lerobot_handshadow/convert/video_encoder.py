@@ -104,26 +104,34 @@ class FrameStats:
     """Per-channel min, max, mean, std and quantiles of an integer image stream.
 
     Exact, from one histogram of every value per channel, over the pixels LeRobot samples
-    (:data:`STATS_TARGET_PX`); returned in the layout of LeRobot's ``RunningQuantileStats``
-    (pixel units; LeRobot divides RGB by 255 itself).
+    (:data:`STATS_TARGET_PX`) of every ``every_frames``-th frame (the first, then every k-th);
+    returned in the layout of LeRobot's ``RunningQuantileStats`` (pixel units; LeRobot divides RGB
+    by 255 itself). ``every_frames=1`` gives the statistics of LeRobot's streaming encoder, which
+    counts every frame; its offline ``compute_episode_stats`` samples 100 frames of an episode of up
+    to 464 frames, ``n ** 0.75`` of a longer one.
     """
 
-    def __init__(self, channels: int, levels: int) -> None:
+    def __init__(self, channels: int, levels: int, every_frames: int = 1) -> None:
+        if every_frames < 1:
+            raise ValueError(f"FrameStats needs every_frames >= 1, got {every_frames}")
         self.levels = levels
+        self.every_frames = every_frames
         self._histogram = np.zeros((channels, levels), dtype=np.int64)
         self.frames = 0
 
     def update(self, image_hwc: np.ndarray) -> None:
-        """Add one (H, W, C) frame."""
+        """Add one (H, W, C) frame (counted if it is one of the sampled frames)."""
+        self.frames += 1
+        if (self.frames - 1) % self.every_frames:
+            return
         h, w = image_hwc.shape[:2]
         step = max(h, w) // STATS_TARGET_PX if max(h, w) >= STATS_DOWNSAMPLE_ABOVE_PX else 1
         sampled = image_hwc[::step, ::step]
         for channel, histogram in enumerate(self._histogram):  # C channels: 3 calls of 0.06 ms
             histogram += np.bincount(sampled[..., channel].ravel(), minlength=self.levels)
-        self.frames += 1
 
     def result(self) -> dict[str, np.ndarray] | None:
-        """The statistics, or ``None`` below two frames (as LeRobot's streaming encoder)."""
+        """The statistics, or ``None`` below two frames added (as LeRobot's streaming encoder)."""
         if self.frames < 2:
             return None
         histogram = self._histogram
