@@ -3,7 +3,9 @@
 No pyrealsense2. Streams are found from the topics (``/device_D/sensor_S/<Type>_<i>/...``) and
 their ``realsense_msgs/StreamInfo``: the colour stream is the ``Color`` one (rgb8, bgr8, rgba8,
 bgra8, yuyv or uyvy), the depth stream the ``Depth`` one (z16, stored as ``mono16``); sensor
-numbers are never assumed. Messages are decoded with the definitions the bag itself carries.
+numbers are never assumed. A message whose connection has the md5sum of the SDK's definition of
+its type is decoded by :mod:`~lerobot_handshadow.convert.ros1_messages`; any other with the
+definition the bag carries, by rosbags (parsed once per distinct definition, and only if needed).
 
 * Intrinsics (fx, fy, cx, cy, distortion model and coefficients): ``<stream>/info/camera_info``.
 * Depth units: the depth sensor's ``option/Depth Units/value`` (fallback 0.001 m, logged).
@@ -28,7 +30,7 @@ import logging
 import math
 import re
 import struct
-from collections.abc import Iterator
+from collections.abc import Buffer, Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -40,10 +42,12 @@ import numpy as np
 from rosbags.interfaces import Connection
 from rosbags.rosbag1 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
 
 from lerobot_handshadow.convert.align import AlignConfig, DepthAligner
 from lerobot_handshadow.convert.bag_chunks import BagMessage, IndexedMessageReader, MessageReaderConfig
 from lerobot_handshadow.convert.lens import SUPPORTED_DISTORTION_MODELS
+from lerobot_handshadow.convert.ros1_messages import layout_for
 from lerobot_handshadow.convert.timeline import ConstantRateTimeline, TimelineReport
 from lerobot_handshadow.types import Intrinsics, RGBDFrame, RigidTransform
 
@@ -175,16 +179,8 @@ class RealSenseRecording:
 
     def _read_metadata(self) -> None:
         reader = self._reader
-        self._typestore = get_typestore(Stores.EMPTY)
-        types: dict[str, Any] = {}
-        for conn in reader.connections:
-            try:
-                types.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
-            except Exception as err:  # rosbags raises several parser error types
-                raise self._error(
-                    f"unreadable message definition for {conn.topic} ({conn.msgtype}): {err}"
-                ) from None
-        self._typestore.register(types)
+        self._decoders: dict[int, Callable[[Buffer], Any]] = {}
+        self._typestores: dict[tuple[str, str], Typestore] = {}
         self._by_topic = {conn.topic: conn for conn in reader.connections}
         self._encodings: dict[str, str] = {}
         version = self._first_message("/file_version")
@@ -212,13 +208,53 @@ class RealSenseRecording:
         self.depth_to_color = self._extrinsics()
         self.depth_units_m = self._depth_units()
         self._use_header_stamps = self._clock_is_shared()
+        for stream in (self._color, self._depth):  # an unreadable image definition fails the opening
+            assert stream.data is not None
+            self._decoder(stream.data)
+
+    def _decoder(self, conn: Connection) -> Callable[[Buffer], Any]:
+        """Payload → message of ``conn``: the SDK layout of its type when the md5sum is that
+        layout's, else rosbags with the bag's definition (cached per connection)."""
+        decode = self._decoders.get(conn.id)
+        if decode is None:
+            layout = layout_for(conn.msgtype, conn.digest)
+            decode = layout.decode if layout is not None else self._rosbags_decoder(conn)
+            self._decoders[conn.id] = decode
+        return decode
+
+    def _rosbags_decoder(self, conn: Connection) -> Callable[[Buffer], Any]:
+        """rosbags' deserialiser of ``conn``'s definition, parsed, registered and compiled once per
+        distinct (type, definition), each in its own type store (two definitions of a type cannot
+        clash); compiling finds the sub-types a definition names but does not define."""
+        key = (conn.msgtype, conn.msgdef.data)
+        typestore = self._typestores.get(key)
+        if typestore is None:
+            typestore = get_typestore(Stores.EMPTY)
+            try:
+                typestore.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+                typestore.get_msgdef(conn.msgtype)
+            except Exception as err:  # rosbags raises several parser error types (KeyError: a sub-type)
+                raise self._error(
+                    f"unreadable message definition for {conn.topic} ({conn.msgtype}): {err}"
+                ) from None
+            self._typestores[key] = typestore
+        msgtype = conn.msgtype
+        return lambda payload: typestore.deserialize_ros1(memoryview(payload), msgtype)
+
+    def _deserialize(self, message: BagMessage, kind: str = "message") -> Any:
+        """The decoded ``message``; bytes its type cannot have raise "corrupt <kind> in <topic>"."""
+        decode = self._decoder(message.conn)
+        try:
+            return decode(message.payload)
+        except Exception as err:  # the decoders (ours and rosbags') raise several error types on bad bytes
+            raise self._error(f"corrupt {kind} in {message.conn.topic}: {err}") from None
 
     def _first_message(self, topic: str) -> Any:
         conn = self._by_topic.get(topic)
         if conn is None:
             return None
         for message in self._messages(conn):
-            return self._typestore.deserialize_ros1(memoryview(message.payload), conn.msgtype)
+            return self._deserialize(message)
         return None
 
     def _find_streams(self) -> dict[str, StreamTopics]:
@@ -379,7 +415,7 @@ class RealSenseRecording:
         if conn is None:
             return None
         for message in self._messages(conn):
-            msg = self._typestore.deserialize_ros1(memoryview(message.payload), conn.msgtype)
+            msg = self._deserialize(message)
             if msg.key == _TIMESTAMP_DOMAIN_KEY:
                 return str(msg.value)
         return None
@@ -426,10 +462,7 @@ class RealSenseRecording:
         """Deserialise an Image and return it with its (height, step) byte rows, a read-only view of
         the message buffer."""
         assert stream.data is not None
-        try:
-            msg = self._typestore.deserialize_ros1(memoryview(message.payload), stream.data.msgtype)
-        except Exception as err:  # rosbags' deserialiser raises several error types on bad bytes
-            raise self._error(f"corrupt image message in {stream.data.topic}: {err}") from None
+        msg = self._deserialize(message, "image message")
         if (msg.width, msg.height) != (intr.width, intr.height):
             raise self._error(
                 f"{stream.data.topic}: a {msg.width}x{msg.height} frame, but camera_info declares "
