@@ -65,6 +65,36 @@ def test_reachable_targets_are_met_exactly_from_a_warm_start() -> None:
     assert np.percentile(r.iterations, 90) <= 4
 
 
+def test_reachable_points_next_to_a_joint_limit_are_met_without_cycling() -> None:
+    """Points reached with one joint a few mrad inside a limit, asked with an orientation the 5-joint
+    arm cannot give: the orientation level drives that joint into its limit. The step must stop at
+    the limit as a whole. Clipping that joint alone broke the other joints' compensation: the tool
+    point jumped by up to 8 cm and the solver cycled until ``max_iters`` (5 % of these targets, and
+    229 of 597 frames of the real hand video), ending anywhere in the cycle."""
+    rng = np.random.default_rng(5)
+    n = 400
+    lo, hi = CHAIN.lower_rad, CHAIN.upper_rad
+    q_true = rng.uniform(lo * 0.8, hi * 0.8, size=(n, 5))
+    joint = rng.integers(0, 4, n)  # the four joints that move the tool point
+    upper = rng.random(n) < 0.5
+    inside = rng.uniform(0.001, 0.01, n)
+    rows = np.arange(n)
+    q_true[rows, joint] = np.where(upper, hi[joint] - inside, lo[joint] + inside)
+    T = CHAIN.fk(q_true)
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = rng.uniform(np.radians(20), np.radians(60), n)[:, None, None]
+    K = np.zeros((n, 3, 3))
+    K[:, [2, 0, 1], [1, 2, 0]] = axis
+    K -= K.transpose(0, 2, 1)
+    tilt = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K)  # Rodrigues
+    T[:, :3, :3] = T[:, :3, :3] @ tilt
+    r = solve_ik_batch(CHAIN, T, q_true, IKConfig(z_min_m=None))
+    assert (r.iterations >= IKConfig().max_iters).mean() < 0.01
+    assert r.position_error_m.max() < 0.01 and r.reachable.mean() > 0.85
+    assert np.median(r.iterations) <= 10
+
+
 def test_single_solve_matches_batch_and_reports_consistent_errors() -> None:
     q_true = np.array([0.3, -0.4, 0.6, 0.9, -0.7])
     T = CHAIN.fk(q_true)

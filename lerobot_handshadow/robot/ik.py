@@ -303,7 +303,13 @@ def _solve(
             dq = _prioritised_step(ev, d, lam_p2, lam_o2, config, free_p, free_o)[:, :, 0]
         biggest = np.abs(dq).max(axis=1, keepdims=True)
         dq *= np.minimum(1.0, radius / (biggest + 1e-300))
-        q_new = np.minimum(np.maximum(qa + dq, lo), hi)
+        # Shorten the step to where the first joint reaches the limit it heads for: clipping that joint
+        # alone would break the coordination the levels' null spaces rely on (the tool point jumps).
+        # Joints already at that limit are clipped instead (the active set has dropped those it pushes).
+        room = np.where(dq > 0.0, hi - qa, lo - qa)
+        heading = (dq != 0.0) & (room != 0.0)
+        reach = np.where(heading, room / np.where(heading, dq, 1.0), np.inf).min(axis=1, keepdims=True)
+        q_new = np.minimum(np.maximum(qa + dq * np.minimum(1.0, reach), lo), hi)
         step = q_new - qa
         moved = np.abs(step).max(axis=1)
         settled = (moved < config.step_tol_rad) & ((e2 < tol_m2) | no_progress | (moved < stall_rad))
