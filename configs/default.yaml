@@ -109,6 +109,7 @@ landmark_smoothing:
   one_euro_min_cutoff_hz: 1.0
 observe:
   align_batch_frames: 8
+  backoff_max_chunks: 16
   chunk_frames: 60
   detect_workers: 2
   handoff_tolerance_px: 1.0

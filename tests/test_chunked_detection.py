@@ -12,6 +12,7 @@ import pytest
 
 from lerobot_handshadow.convert.hands.chunked import ChunkedDetection, detections_agree
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
+from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector, save_detections
 from lerobot_handshadow.types import HandDetection, RGBDFrame
 
 N_FRAMES = 150
@@ -58,9 +59,13 @@ def sequential(video_frames: list[RGBDFrame], hand_model_path: Path) -> list[lis
         return [detector.detect(f.color_rgb, f.t_s) for f in video_frames]
 
 
-def _stitched(frames: list[RGBDFrame], model: Path, tolerance_px: float) -> tuple[list, ChunkedDetection]:
+def _stitched(
+    frames: list[RGBDFrame], model: Path, tolerance_px: float, backoff_max_chunks: int = 16
+) -> tuple[list, ChunkedDetection]:
     with _detectors(model, 2) as detectors:
-        chunked = ChunkedDetection(iter(frames), detectors, CHUNK_FRAMES, WARMUP_FRAMES, tolerance_px)
+        chunked = ChunkedDetection(
+            iter(frames), detectors, CHUNK_FRAMES, WARMUP_FRAMES, tolerance_px, backoff_max_chunks
+        )
         out = list(chunked)
     assert [frame for frame, _ in out] == frames  # every frame once, in order
     return [detections for _, detections in out], chunked
@@ -94,9 +99,41 @@ def test_without_agreement_the_previous_tracker_carries_on_exactly(
     video_frames: list[RGBDFrame], sequential: list, hand_model_path: Path
 ) -> None:
     """Tolerance 0 rejects every speculative track: the stitched track is the sequential one."""
-    stitched, chunked = _stitched(video_frames, hand_model_path, tolerance_px=0.0)
-    assert chunked.stats.continued >= 1
+    stitched, chunked = _stitched(video_frames, hand_model_path, tolerance_px=0.0, backoff_max_chunks=0)
+    # chunks 1 and 3 are speculated on and rejected; 2 and 4 are the continuing tracker's own
+    assert (chunked.stats.handoffs, chunked.stats.continued, chunked.stats.skipped) == (0, 2, 0)
     np.testing.assert_array_equal(_uv(stitched), _uv(sequential))
+
+
+def test_after_a_rejected_hand_off_the_speculative_tracker_backs_off(
+    video_frames: list[RGBDFrame], sequential: list, hand_model_path: Path
+) -> None:
+    """After chunk 1's rejection the next speculation waits 2 chunks after it: chunk 3 is not
+    speculated on (no warm-up, no wasted chunk), and the track is still the sequential one."""
+    stitched, chunked = _stitched(video_frames, hand_model_path, tolerance_px=0.0)
+    assert (chunked.stats.handoffs, chunked.stats.continued, chunked.stats.skipped) == (0, 1, 1)
+    np.testing.assert_array_equal(_uv(stitched), _uv(sequential))
+
+
+def test_the_back_off_doubles_after_each_rejection_and_keeps_the_sequential_track(
+    sequential: list, tmp_path: Path
+) -> None:
+    """Two replayed tracks 5 px apart never agree. Of the 20 chunks speculation could take over
+    (every other chunk of 40 belongs to the continuing tracker), it is tried on chunks 1, 5, 11, 21
+    and 39: each next try waits 2, 4, 8, 16 chunks after the last rejected one."""
+    n_frames, chunk = 160, 4
+    t_s = np.arange(n_frames) / 30.0
+    hands = [sequential[k % len(sequential)] for k in range(n_frames)]
+    shifted = [[HandDetection(h.uv_px + 5.0, h.presence, h.handedness, h.score) for h in d] for d in hands]
+    save_detections(tmp_path / "a.npz", t_s, hands)
+    save_detections(tmp_path / "b.npz", t_s, shifted)
+    frames = [RGBDFrame(k, t, None, None, t, t) for k, t in enumerate(t_s)]
+    detectors = [ReplayDetector(tmp_path / "a.npz"), ReplayDetector(tmp_path / "b.npz")]
+    chunked = ChunkedDetection(iter(frames), detectors, chunk, 1, 1.0, backoff_max_chunks=16)
+    out = [detections for _, detections in chunked]
+    assert (chunked.stats.chunks, chunked.stats.handoffs) == (40, 0)
+    assert (chunked.stats.continued, chunked.stats.skipped) == (5, 15)
+    np.testing.assert_array_equal(_uv(out), _uv(hands))  # detector a's track throughout
 
 
 def test_detections_agree_needs_the_same_hands_within_tolerance(sequential: list) -> None:

@@ -50,6 +50,10 @@ class ObserveConfig:
     handoff_tolerance_px: float = 1.0
     """A chunk's track takes over if, on the last warm-up frame, its landmarks are on average within
     this distance of the previous chunk's (colour pixels); else that chunk is detected again."""
+    backoff_max_chunks: int = 16
+    """After ``r`` rejected hand-offs in a row, the next speculative chunk waits until ``2 ** r``
+    chunks, at most this many, after the last rejected one: a recording whose trackers never agree
+    (a rendered hand) costs about what one detector does. 0: always speculate."""
     prefetch_frames: int = 8
     """Decoded frames buffered ahead by the decoding thread."""
     align_batch_frames: int = 8
@@ -65,6 +69,8 @@ class ObserveConfig:
                 f"ObserveConfig needs 1 <= warmup_frames < chunk_frames, got {self.warmup_frames} and "
                 f"{self.chunk_frames}"
             )
+        if self.backoff_max_chunks < 0:
+            raise ValueError(f"ObserveConfig.backoff_max_chunks must be >= 0, got {self.backoff_max_chunks}")
         if self.align_batch_frames < 1:
             raise ValueError(f"ObserveConfig.align_batch_frames must be >= 1, got {self.align_batch_frames}")
         if not self.handoff_tolerance_px >= 0:
@@ -110,7 +116,8 @@ def detect_frames(
         detected = ((frame, detector.detect(frame.color_rgb, frame.t_s)) for frame in frames)
         return prefetch(detected, config.prefetch_frames), None
     chunked = ChunkedDetection(
-        frames, detectors, config.chunk_frames, config.warmup_frames, config.handoff_tolerance_px
+        frames, detectors, config.chunk_frames, config.warmup_frames, config.handoff_tolerance_px,
+        config.backoff_max_chunks,
     )
     return iter(chunked), chunked.stats
 
@@ -185,9 +192,10 @@ def observe_hand(
         raise ValueError(f"{recording.path}: the recording has no frames on its timeline")
     if chunk_stats is not None:
         logger.info(
-            "%s: %d detectors on %d chunks: %d handed over, %d detected again by the previous detector",
+            "%s: %d detectors on %d chunks: %d handed over, %d detected again by the previous detector, "
+            "%d not speculated on (backing off)",
             recording.path.name, len(detectors), chunk_stats.chunks, chunk_stats.handoffs,
-            chunk_stats.continued,
+            chunk_stats.continued, chunk_stats.skipped,
         )
     report = recording.last_report
     if report is not None and (report.dropped_color or report.duplicated_color):

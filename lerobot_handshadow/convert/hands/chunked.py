@@ -11,6 +11,13 @@ this chunk (its tracker holds the sequential state) and the speculative track is
 output is a continuous track: each chunk is either the sequential continuation or a tracker that
 had caught up with it, never a fresh search that landed elsewhere.
 
+Where trackers do not agree (e.g. MediaPipe on a rendered hand), every speculative chunk is wasted
+work that takes CPU from the rest of the converter. So after ``r`` rejected hand-offs in a row the
+speculative detectors back off: the next speculation waits until ``2 ** r`` chunks (at most
+``backoff_max_chunks``) after the last rejected one, and those chunks are simply detected by the
+sequential tracker. An accepted hand-off resets the count. The decision for chunk ``k`` depends only
+on the outcomes of chunks up to ``k − n`` (known by then), so the output does not depend on timing.
+
 Colour frames only go in; detections come out in order. Memory: ``n + 1`` chunks of frames.
 """
 
@@ -28,6 +35,8 @@ from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.types import HandDetection, RGBDFrame
 
 Detections = list[HandDetection]
+_SKIPPED = "skipped"
+"""The ``warm`` result of a chunk its speculative detector backed off from."""
 
 
 def detections_agree(a: Detections, b: Detections, tolerance_px: float) -> bool:
@@ -55,6 +64,9 @@ class ChunkStats:
     """Chunk starts where a speculative track agreed and took over."""
     continued: int = 0
     """Chunk starts where it did not, and the previous detector detected the chunk again."""
+    skipped: int = 0
+    """Chunk starts not speculated on (backing off after rejected hand-offs): the previous detector
+    went on through the chunk."""
 
 
 class _Board:
@@ -94,6 +106,7 @@ class ChunkedDetection:
 
     ``detectors`` are fresh instances of one kind (each used by one worker thread). Iterate once;
     closing early (or an error in a detector) stops the workers. :attr:`stats` is complete at the end.
+    ``backoff_max_chunks`` caps the back-off after rejected hand-offs (0: always speculate).
     """
 
     def __init__(
@@ -103,6 +116,7 @@ class ChunkedDetection:
         chunk_frames: int,
         warmup_frames: int,
         tolerance_px: float,
+        backoff_max_chunks: int = 0,
     ) -> None:
         if len(detectors) < 2:
             raise ValueError(f"ChunkedDetection needs at least 2 detectors, got {len(detectors)}")
@@ -116,6 +130,10 @@ class ChunkedDetection:
         self._chunk_frames = chunk_frames
         self._warmup_frames = warmup_frames
         self._tolerance_px = tolerance_px
+        self._backoff_max_chunks = backoff_max_chunks
+        self._streaks: dict[int, tuple[int, int]] = {0: (0, 0)}
+        """Per chunk whose start is decided: consecutive rejected hand-offs up to it, and the last
+        chunk speculated on (0: none)."""
         self._chunks: dict[int, list[RGBDFrame]] = {}
         self._warmups: dict[int, list[RGBDFrame]] = {}
         """Per chunk: the frames before it that its speculative detector sees first."""
@@ -177,10 +195,38 @@ class ChunkedDetection:
         if self._owns_chunk[d] == k:
             self._produce(k, d, self._detect(d, self._chunks[k]))
             return
+        if not self._speculate(k):
+            self._board.resolve("warm", k, _SKIPPED)
+            return
         self._board.resolve("warm", k, self._detect(d, self._warmups[k])[-1])
         detections = self._detect(d, self._chunks[k])
         if self._board("accepted", k).result():
             self._produce(k, d, detections)
+
+    def _speculate(self, k: int) -> bool:
+        """Whether to speculate on chunk ``k``, from the outcomes of the chunks up to ``k − n``."""
+        known = k - len(self._detectors)
+        if self._backoff_max_chunks == 0 or known < 1:
+            return True
+        self._board("decided", known).result()  # outcomes are decided in chunk order
+        rejected, last = self._streaks[known]
+        return rejected == 0 or k - last > min(2**rejected, self._backoff_max_chunks)
+
+    def _decide(self, k: int, outcome: str) -> None:
+        """Record how chunk ``k`` started: ``own`` (its detector was the sequential one), ``accepted``,
+        ``rejected`` or ``skipped``."""
+        rejected, last = self._streaks[k - 1]
+        if outcome in ("accepted", "rejected"):
+            rejected, last = (rejected + 1 if outcome == "rejected" else 0), k
+        with self._stats_lock:
+            self._streaks[k] = rejected, last
+            if outcome == "accepted":
+                self.stats.handoffs += 1
+            elif outcome == "rejected":
+                self.stats.continued += 1
+            elif outcome == "skipped":
+                self.stats.skipped += 1
+        self._board.resolve("decided", k, outcome)
 
     def _produce(self, k: int, d: int, detections: list[Detections]) -> None:
         """``d`` holds the final detections of chunk ``k`` and the sequential tracker state at its end:
@@ -191,16 +237,13 @@ class ChunkedDetection:
             k += 1
             if k % n == d:  # the next chunk is this detector's own: it simply goes on
                 self._owns_chunk[d] = k
+                self._decide(k, "own")
                 return
             warm = self._board("warm", k).result()
             if warm is None:  # k was the last chunk
                 return
-            accepted = detections_agree(detections[-1], warm, self._tolerance_px)
-            with self._stats_lock:
-                if accepted:
-                    self.stats.handoffs += 1
-                else:
-                    self.stats.continued += 1
+            accepted = warm is not _SKIPPED and detections_agree(detections[-1], warm, self._tolerance_px)
+            self._decide(k, "accepted" if accepted else "rejected" if warm is not _SKIPPED else "skipped")
             self._board.resolve("accepted", k, accepted)
             if accepted:
                 return
