@@ -2,7 +2,7 @@
 
 Runs ``observe_hand`` (decode, detection, selection, window alignment, deprojection) over a
 recording with ``detect_workers`` = 1 (strictly sequential) and 2 (interleaved chunks, stitched
-where the trackers agree, ``ObserveConfig``) for several chunk lengths and hand-off tolerances,
+where the trackers agree, ``ObserveConfig``) for several chunk lengths, hand-off tolerances and back-offs,
 ``--repeats`` times each, and compares each parallel track with the sequential one frame by frame:
 frames whose detection differs, and the pixel / 3-D differences of the followed hand where both
 found it. On the rendered sample it also gives the landmarks' distance to the rendered skeleton
@@ -38,7 +38,8 @@ from lerobot_handshadow.convert.sample import truth_path
 
 LAYOUTS = {
     "1 detector (sequential)": ObserveConfig(detect_workers=1),
-    "2 detectors (default: 60-frame chunks, 8 warm-up, 1 px hand-off)": ObserveConfig(),
+    "2 detectors (default: 60-frame chunks, 8 warm-up, 1 px hand-off, back-off ≤ 16 chunks)": ObserveConfig(),
+    "2 detectors, no back-off": ObserveConfig(backoff_max_chunks=0),
     "2 detectors, 2 px hand-off": ObserveConfig(handoff_tolerance_px=2.0),
     "2 detectors, 90-frame chunks": ObserveConfig(chunk_frames=90),
     "2 detectors, tolerance ∞ (only a lost hand re-detected)": ObserveConfig(handoff_tolerance_px=math.inf),
@@ -101,8 +102,9 @@ def main() -> None:
                                         "detected": int(obs.detected.sum())}
             seams = "—"
             if obs.chunks is not None:
-                result.update(handoffs=obs.chunks.handoffs, continued=obs.chunks.continued)
-                seams = f"{obs.chunks.handoffs} / {obs.chunks.continued}"
+                result.update(handoffs=obs.chunks.handoffs, continued=obs.chunks.continued,
+                              skipped=obs.chunks.skipped)
+                seams = f"{obs.chunks.handoffs} / {obs.chunks.continued} / {obs.chunks.skipped}"
             if name == "synthetic":
                 result.update(truth_error(obs, bag))
             if reference is None:
@@ -119,7 +121,8 @@ def main() -> None:
             rows.append([name, label, f"{n / wall:.1f}", f"{cpu / n * 1e3:.1f}", seams,
                          str(result["detected"]), truth, diff])
     print(machine_markdown(machine_info()) + "\n")
-    header = ["recording", "pass 1", "frames/s", "CPU ms/frame", "seams handed over / re-detected",
+    header = ["recording", "pass 1", "frames/s", "CPU ms/frame",
+              "seams handed over / re-detected / not speculated on",
               "frames with hand", "error vs truth (median)", "difference to 1 detector"]
     print(markdown_table(header, rows))
     print(f"\nMedian of {args.repeats} runs.\nwritten {write_json('parallel_detect', out)}")
