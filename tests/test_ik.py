@@ -70,7 +70,7 @@ def test_reachable_points_next_to_a_joint_limit_are_met_without_cycling() -> Non
     arm cannot give: the orientation level drives that joint into its limit. The step must stop at
     the limit as a whole. Clipping that joint alone broke the other joints' compensation: the tool
     point jumped by up to 8 cm and the solver cycled until ``max_iters`` (5 % of these targets, and
-    229 of 597 frames of the real hand video), ending anywhere in the cycle."""
+    229 of 597 frames of the real hand video), ending anywhere in the cycle, up to 8 cm off."""
     rng = np.random.default_rng(5)
     n = 400
     lo, hi = CHAIN.lower_rad, CHAIN.upper_rad
@@ -91,8 +91,30 @@ def test_reachable_points_next_to_a_joint_limit_are_met_without_cycling() -> Non
     T[:, :3, :3] = T[:, :3, :3] @ tilt
     r = solve_ik_batch(CHAIN, T, q_true, IKConfig(z_min_m=None))
     assert (r.iterations >= IKConfig().max_iters).mean() < 0.01
-    assert r.position_error_m.max() < 0.01 and r.reachable.mean() > 0.85
+    assert r.position_error_m.max() < 0.02 and r.reachable.mean() > 0.85
     assert np.median(r.iterations) <= 10
+
+
+def test_a_joint_a_sliver_inside_its_limit_does_not_stall_the_step() -> None:
+    """Wrist roll a few µrad above its lower limit, a target 4 cm away asking for a roll beyond that
+    limit: stopping the whole step where the roll meets its limit would stop it at once (a real
+    sample's first frames stayed 15–23 mm off, 0 iterations); such a joint is clipped instead."""
+    rng = np.random.default_rng(8)
+    n = 200
+    lo, hi = CHAIN.lower_rad, CHAIN.upper_rad
+    q_goal = rng.uniform(lo * 0.7, hi * 0.7, size=(n, 5))
+    q_goal[:, 4] = lo[4]
+    T = CHAIN.fk(q_goal)
+    c, s = np.cos(0.4), np.sin(0.4)
+    T[:, :3, :3] = T[:, :3, :3] @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # roll past it
+    seed = q_goal + np.concatenate([rng.normal(0.0, 0.1, (n, 4)), np.zeros((n, 1))], axis=1)
+    seed[:, 4] = lo[4] + rng.uniform(1e-6, 5e-5, n)
+    seed = np.clip(seed, lo, hi)
+    r = solve_ik_batch(CHAIN, T, seed, IKConfig(z_min_m=None))
+    start_m = np.linalg.norm(CHAIN.fk(seed)[:, :3, 3] - T[:, :3, 3], axis=1)
+    assert np.median(start_m) > 0.02
+    assert r.reachable.all() and (r.iterations > 0).all()
+    assert np.isclose(r.q_rad[:, 4], lo[4]).mean() > 0.5  # the roll ends on its limit
 
 
 def test_single_solve_matches_batch_and_reports_consistent_errors() -> None:

@@ -305,9 +305,10 @@ def _solve(
         dq *= np.minimum(1.0, radius / (biggest + 1e-300))
         # Shorten the step to where the first joint reaches the limit it heads for: clipping that joint
         # alone would break the coordination the levels' null spaces rely on (the tool point jumps).
-        # Joints already at that limit are clipped instead (the active set has dropped those it pushes).
+        # Joints at that limit, or within ``stall_rad`` of it, are clipped instead (the active set has
+        # dropped those it pushes; a step shortened to that last sliver would stall short of the limit).
         room = np.where(dq > 0.0, hi - qa, lo - qa)
-        heading = (dq != 0.0) & (room != 0.0)
+        heading = (dq != 0.0) & (np.abs(room) >= stall_rad)
         reach = np.where(heading, room / np.where(heading, dq, 1.0), np.inf).min(axis=1, keepdims=True)
         q_new = np.minimum(np.maximum(qa + dq * np.minimum(1.0, reach), lo), hi)
         step = q_new - qa
