@@ -242,8 +242,9 @@ class ChunkedDetection:
             warm = self._board("warm", k).result()
             if warm is None:  # k was the last chunk
                 return
-            accepted = warm is not _SKIPPED and detections_agree(detections[-1], warm, self._tolerance_px)
-            self._decide(k, "accepted" if accepted else "rejected" if warm is not _SKIPPED else "skipped")
+            skipped = warm is _SKIPPED
+            accepted = not skipped and detections_agree(detections[-1], warm, self._tolerance_px)
+            self._decide(k, "skipped" if skipped else "accepted" if accepted else "rejected")
             self._board.resolve("accepted", k, accepted)
             if accepted:
                 return
