@@ -29,12 +29,12 @@ from pathlib import Path
 import numpy as np
 from bench_common import machine_info, machine_markdown, markdown_table, sample_bag, video_bag, write_json
 
-from lerobot_handshadow.convert.bag_reader import open_recording
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
 from lerobot_handshadow.convert.quality import EpisodeQuality, evaluate_episode, rotation_angle_rad
-from lerobot_handshadow.convert.sample import SampleTruth, truth_path
-from lerobot_handshadow.convert.trajectory import Trajectory
+from lerobot_handshadow.convert.recording.bag_reader import open_recording
+from lerobot_handshadow.convert.retarget.trajectory import Trajectory
+from lerobot_handshadow.convert.sample.builtin import SampleTruth, truth_path
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
 from lerobot_handshadow.robot.so101 import MOTORS
 

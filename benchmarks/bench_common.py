@@ -3,7 +3,7 @@
 Inputs are generated once into ``outputs/bench/`` and reused:
 
 * ``sample_<N>s.bag`` (+ ``.truth.npz``): the built-in rendered pick-and-place with ground truth
-  (:func:`lerobot_handshadow.convert.sample.write_sample_recording`; rendering ≈ 0.3–0.5 s/frame);
+  (:func:`lerobot_handshadow.convert.sample.builtin.write_sample_recording`; rendering ≈ 0.3–0.5 s/frame);
 * ``looped_<N>s.bag``: a long recording repeating the rendered sample's frames (it ends in the pose
   it starts in; no re-rendering), for memory against recording length;
 * ``video_pingpong_<N>s.bag``: the real-video bag below played forwards and backwards;
@@ -29,11 +29,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from lerobot_handshadow.convert.bag_reader import open_recording
-from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
-from lerobot_handshadow.convert.extrinsics import camera_to_base
-from lerobot_handshadow.convert.lens import pixel_rays
-from lerobot_handshadow.convert.sample import SampleConfig, truth_path, write_sample_recording
+from lerobot_handshadow.camera.lens import pixel_rays
+from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
+from lerobot_handshadow.convert.recording.bag_reader import open_recording
+from lerobot_handshadow.convert.recording.bag_writer import RealSenseBagWriter
+from lerobot_handshadow.convert.sample.builtin import SampleConfig, truth_path, write_sample_recording
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 logger = logging.getLogger(__name__)
@@ -91,11 +91,11 @@ def host_speed_ms(frames: int = 120) -> float:
     """MediaPipe's ms/frame (one hand, VIDEO mode) on the rendered sample's first ``frames`` frames,
     after 20 of warm-up: a yardstick of how fast the (shared) host is right now. 11.9 ms on this
     project's VM in a quiet spell, 14–25 ms while other tenants loaded its host."""
-    from lerobot_handshadow.convert.bag_reader import open_recording
     from lerobot_handshadow.convert.hands.mediapipe_detector import (
         MediaPipeDetectorConfig,
         MediaPipeHandDetector,
     )
+    from lerobot_handshadow.convert.recording.bag_reader import open_recording
 
     with open_recording(sample_bag(10.0)) as rec:
         decoded = itertools.islice(rec.iter_frames(with_depth=False), frames + 20)

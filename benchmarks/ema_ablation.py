@@ -27,17 +27,17 @@ from pathlib import Path
 import numpy as np
 from bench_common import machine_info, machine_markdown, markdown_table, sample_bag, video_bag, write_json
 
-from lerobot_handshadow.convert.bag_reader import open_recording
+from lerobot_handshadow.convert.actions import retarget
+from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
 from lerobot_handshadow.convert.config import ConvertConfig
-from lerobot_handshadow.convert.extrinsics import camera_to_base
-from lerobot_handshadow.convert.filters import estimate_lag_frames
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
-from lerobot_handshadow.convert.joint_smoothing import JointSmoothingConfig
 from lerobot_handshadow.convert.observe import HandObservations, observe_hand
 from lerobot_handshadow.convert.quality import evaluate_episode
-from lerobot_handshadow.convert.retarget import retarget
-from lerobot_handshadow.convert.sample import SampleTruth, truth_path
+from lerobot_handshadow.convert.recording.bag_reader import open_recording
+from lerobot_handshadow.convert.retarget.filters import estimate_lag_frames
+from lerobot_handshadow.convert.retarget.joint_smoothing import JointSmoothingConfig
+from lerobot_handshadow.convert.sample.builtin import SampleTruth, truth_path
 from lerobot_handshadow.robot.kinematics import load_chain
 
 ALPHAS = (0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0)

@@ -46,7 +46,7 @@ from bench_common import (
     write_json,
 )
 
-from lerobot_handshadow.convert.bag_reader import open_recording
+from lerobot_handshadow.convert.recording.bag_reader import open_recording
 
 CONFIGS: dict[str, str] = {
     "default (2 detectors, h264 ultrafast crf 26)": "",

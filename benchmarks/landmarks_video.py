@@ -2,7 +2,7 @@
 
 Runs the MediaPipe detector (VIDEO mode) and the hand selector over every frame of the video
 (read with OpenCV, optionally downscaled), then compares the smoothers of
-``lerobot_handshadow.convert.filters`` on the followed hand's ``uv_px``:
+``lerobot_handshadow.convert.retarget.filters`` on the followed hand's ``uv_px``:
 
 * jitter on the stillest window of the video (found automatically: the window where the 21
   landmarks move least): RMS frame-to-frame step, and RMS deviation from a per-coordinate
@@ -23,9 +23,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from lerobot_handshadow.convert.filters import SmoothingConfig, estimate_lag_frames, smooth
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
+from lerobot_handshadow.convert.retarget.filters import SmoothingConfig, estimate_lag_frames, smooth
 from lerobot_handshadow.types import NUM_LANDMARKS
 
 REPO = Path(__file__).resolve().parents[1]

@@ -29,12 +29,12 @@ from bench_common import (
     write_json,
 )
 
-from lerobot_handshadow.convert.bag_reader import open_recording
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import HandObservations, ObserveConfig, observe_hand
-from lerobot_handshadow.convert.sample import truth_path
+from lerobot_handshadow.convert.recording.bag_reader import open_recording
+from lerobot_handshadow.convert.sample.builtin import truth_path
 
 LAYOUTS = {
     "1 detector (sequential)": ObserveConfig(detect_workers=1),

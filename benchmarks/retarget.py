@@ -19,12 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lerobot_handshadow.convert.deproject import deproject_landmarks
-from lerobot_handshadow.convert.extrinsics import camera_to_base
-from lerobot_handshadow.convert.gripper import GripperEstimator
-from lerobot_handshadow.convert.hand_pose import gripper_target_from_landmarks
-from lerobot_handshadow.convert.lens import pixel_rays, project_points
-from lerobot_handshadow.convert.synthetic_hand import SyntheticHandConfig, hand_landmarks_for_gripper
+from lerobot_handshadow.camera.lens import pixel_rays, project_points
+from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
+from lerobot_handshadow.convert.depth.deproject import deproject_landmarks
+from lerobot_handshadow.convert.retarget.gripper import GripperEstimator
+from lerobot_handshadow.convert.retarget.hand_pose import gripper_target_from_landmarks
+from lerobot_handshadow.convert.sample.synthetic_hand import SyntheticHandConfig, hand_landmarks_for_gripper
 from lerobot_handshadow.robot.ik import IKConfig, solve_ik, solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.types import Intrinsics

@@ -53,26 +53,27 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.datasets.video_utils import StreamingVideoEncoder
 
 from lerobot_handshadow.convert import retarget as rt
-from lerobot_handshadow.convert.align import AlignConfig, DepthAligner
-from lerobot_handshadow.convert.bag_reader import open_recording
-from lerobot_handshadow.convert.config import ConvertConfig, OutputConfig
-from lerobot_handshadow.convert.dataset_writer import ROBOT_TYPE, dataset_features
-from lerobot_handshadow.convert.deproject import deproject_landmarks
-from lerobot_handshadow.convert.episode_writer import without_image_embedding
-from lerobot_handshadow.convert.extrinsics import camera_to_base
-from lerobot_handshadow.convert.frame_gate import episode_frames
-from lerobot_handshadow.convert.gripper import gripper_angles, opening_angles
-from lerobot_handshadow.convert.hand_pose import gripper_targets_from_landmarks
-from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
-from lerobot_handshadow.convert.hands.tracking import HandSelector
-from lerobot_handshadow.convert.joint_smoothing import smooth_joints
-from lerobot_handshadow.convert.observe import HandObservations
-from lerobot_handshadow.convert.video_encoder import (
+from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
+from lerobot_handshadow.convert.config import ConvertConfig
+from lerobot_handshadow.convert.dataset.dataset_writer import ROBOT_TYPE, dataset_features
+from lerobot_handshadow.convert.dataset.output_config import OutputConfig
+from lerobot_handshadow.convert.dataset.video_encoder import (
     EncodedEpisode,
     FrameStats,
     VideoEncoder,
     rgb_encoding,
 )
+from lerobot_handshadow.convert.dataset.writer_child import without_image_embedding
+from lerobot_handshadow.convert.depth.align import AlignConfig, DepthAligner
+from lerobot_handshadow.convert.depth.deproject import deproject_landmarks
+from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
+from lerobot_handshadow.convert.hands.tracking import HandSelector
+from lerobot_handshadow.convert.observe import HandObservations
+from lerobot_handshadow.convert.recording.bag_reader import open_recording
+from lerobot_handshadow.convert.recording.frame_gate import episode_frames
+from lerobot_handshadow.convert.retarget.gripper import gripper_angles, opening_angles
+from lerobot_handshadow.convert.retarget.hand_pose import gripper_targets_from_landmarks
+from lerobot_handshadow.convert.retarget.joint_smoothing import smooth_joints
 from lerobot_handshadow.robot.ik import solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import joints_to_action

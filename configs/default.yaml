@@ -3,16 +3,16 @@
 # Frames: camera optical frame (x right, y down, z forward); robot base = SO-101 base_link
 # (x forward, z up). Units: metres, radians, seconds, pixels unless a name says otherwise.
 # Each section is one pipeline stage's dataclass; its docstrings explain every field:
-#   camera            lerobot_handshadow/convert/extrinsics.py   CameraPoseConfig (see configs/cameras/)
+#   camera            lerobot_handshadow/convert/camera_pose/extrinsics.py   CameraPoseConfig (see configs/cameras/)
 #   detector          lerobot_handshadow/convert/hands/mediapipe_detector.py
 #   selection         lerobot_handshadow/convert/hands/tracking.py (which hand, swap correction)
 #   observe           lerobot_handshadow/convert/observe.py (parallel detectors)
-#   deproject         lerobot_handshadow/convert/deproject.py
-#   landmark_smoothing / gaps   lerobot_handshadow/convert/filters.py, gaps.py (3-D, camera frame)
-#   hand_pose         lerobot_handshadow/convert/hand_pose.py (hand frame → gripper_frame_link)
+#   deproject         lerobot_handshadow/convert/depth/deproject.py
+#   landmark_smoothing / gaps   lerobot_handshadow/convert/retarget/filters.py, gaps.py (3-D, camera frame)
+#   hand_pose         lerobot_handshadow/convert/retarget/hand_pose.py (hand frame → gripper_frame_link)
 #   ik                lerobot_handshadow/robot/ik.py
-#   gripper           lerobot_handshadow/convert/gripper.py
-#   joint_smoothing   lerobot_handshadow/convert/joint_smoothing.py
+#   gripper           lerobot_handshadow/convert/retarget/gripper.py
+#   joint_smoothing   lerobot_handshadow/convert/retarget/joint_smoothing.py
 #   output            lerobot_handshadow/convert/config.py (dataset contents, units)
 camera:
   look_at_m: null

@@ -32,7 +32,7 @@ find_python() {
 stamp="$venv/.handshadow-setup"
 want="$(cat "$repo/pyproject.toml" "$repo/scripts/setup.sh" | sha256sum | cut -d' ' -f1)"
 if [[ -f "$stamp" && "$(cat "$stamp")" == "$want" ]] \
-   && "$venv/bin/python" -m lerobot_handshadow.convert.hand_model --check >/dev/null 2>&1; then
+   && "$venv/bin/python" -m lerobot_handshadow.convert.hands.hand_model --check >/dev/null 2>&1; then
   echo "setup: up to date ($venv)"
   exit 0
 fi
@@ -50,6 +50,6 @@ echo "setup: installing lerobot_handshadow and its dependencies (first time: sev
 "${pip[@]}" install -q --no-deps "$mediapipe_req"
 "$venv/bin/python" -c 'import cv2, mediapipe, lerobot, pybullet, rosbags'
 echo "setup: provisioning the MediaPipe hand model"
-"$venv/bin/python" -m lerobot_handshadow.convert.hand_model
+"$venv/bin/python" -m lerobot_handshadow.convert.hands.hand_model
 echo "$want" > "$stamp"
 echo "setup: done ($venv)"

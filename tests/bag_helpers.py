@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag1 import Reader, Writer
 
-from lerobot_handshadow.convert.bag_writer import RealSenseBagWriter
+from lerobot_handshadow.convert.recording.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 SMALL_COLOR = Intrinsics(

@@ -54,7 +54,7 @@ def official_urdf() -> Path:
 @pytest.fixture(scope="session")
 def hand_model_path() -> Path:
     """The provisioned MediaPipe hand_landmarker.task (scripts/setup.sh provisions it)."""
-    from lerobot_handshadow.convert.hand_model import ensure_hand_model
+    from lerobot_handshadow.convert.hands.hand_model import ensure_hand_model
 
     return ensure_hand_model()
 
@@ -73,8 +73,8 @@ def converted_dataset(tmp_path_factory: pytest.TempPathFactory):
     from lerobot_handshadow.convert.config import ConvertConfig
     from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
     from lerobot_handshadow.convert.pipeline import convert_recordings
-    from lerobot_handshadow.convert.sample import SampleConfig
-    from lerobot_handshadow.convert.trajectory import Trajectory
+    from lerobot_handshadow.convert.retarget.trajectory import Trajectory
+    from lerobot_handshadow.convert.sample.builtin import SampleConfig
 
     work = tmp_path_factory.mktemp("converted")
     bag, landmarks, root = work / "gt.bag", work / "gt.landmarks.json", work / "dataset"

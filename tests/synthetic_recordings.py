@@ -13,9 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_handshadow.camera.lens import pixel_rays
 from lerobot_handshadow.convert.hands.replay_detector import save_detections
-from lerobot_handshadow.convert.lens import pixel_rays
-from lerobot_handshadow.convert.sample import SampleConfig, SampleTruth, sample_bag_writer, sample_truth
+from lerobot_handshadow.convert.sample.builtin import (
+    SampleConfig,
+    SampleTruth,
+    sample_bag_writer,
+    sample_truth,
+)
 from lerobot_handshadow.types import HandDetection
 
 DISC_RADIUS_PX = 4.0

@@ -7,7 +7,8 @@ import logging
 import tempfile
 from pathlib import Path
 
-from lerobot_handshadow.convert.writer_process import exit_now, warm_writer
+from lerobot_handshadow.convert.dataset.fast_exit import exit_now
+from lerobot_handshadow.convert.dataset.writer_process import warm_writer
 
 logger = logging.getLogger("lerobot_handshadow.convert")
 
@@ -88,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def collect_bags(paths: list[Path]) -> list[Path]:
     """Expand folders into their ``*.bag`` files (sorted); every path must exist."""
-    from lerobot_handshadow.convert.bag_reader import RecordingError
+    from lerobot_handshadow.convert.recording.bag_reader import RecordingError
 
     bags: list[Path] = []
     for path in paths:
@@ -124,7 +125,7 @@ def _convert(args: argparse.Namespace) -> int:
     import draccus
 
     from lerobot_handshadow.convert.config import load_config
-    from lerobot_handshadow.convert.dataset_writer import default_root
+    from lerobot_handshadow.convert.dataset.dataset_writer import default_root
     from lerobot_handshadow.convert.pipeline import convert_recordings
     from lerobot_handshadow.convert.quality import format_table
 
@@ -139,7 +140,7 @@ def _convert(args: argparse.Namespace) -> int:
         root = args.root or default_root(args.repo_id)
         with tempfile.TemporaryDirectory(prefix="handshadow-sample-") as tmp:
             if args.sample:
-                from lerobot_handshadow.convert.sample import SampleConfig, write_sample_recording
+                from lerobot_handshadow.convert.sample.builtin import SampleConfig, write_sample_recording
 
                 bags = [Path(tmp) / "handshadow_sample.bag"]
                 logger.info("writing the built-in sample recording to %s", bags[0])

@@ -22,13 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_handshadow.convert.bag_reader import RealSenseRecording
-from lerobot_handshadow.convert.deproject import DeprojectConfig, deproject_landmarks
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks
 from lerobot_handshadow.convert.hands.chunked import ChunkedDetection, ChunkStats
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
-from lerobot_handshadow.convert.prefetch import prefetch
-from lerobot_handshadow.convert.timeline import TimelineReport
+from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording
+from lerobot_handshadow.convert.recording.prefetch import prefetch
+from lerobot_handshadow.convert.recording.timeline import TimelineReport
 from lerobot_handshadow.types import NUM_LANDMARKS, HandDetection, RGBDFrame
 
 logger = logging.getLogger(__name__)

@@ -16,24 +16,26 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_handshadow.camera.model import CameraModel, save_camera_model
 from lerobot_handshadow.convert import quality
-from lerobot_handshadow.convert.bag_reader import RealSenseRecording, open_recording
+from lerobot_handshadow.convert.actions import retarget
+from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config
-from lerobot_handshadow.convert.dataset_writer import (
+from lerobot_handshadow.convert.dataset.dataset_writer import (
     HANDSHADOW_META,
     atomic_dataset_root,
     check_root,
     scratch_folder,
 )
-from lerobot_handshadow.convert.episode_writer import DatasetSpec, EpisodeWriter
+from lerobot_handshadow.convert.dataset.episode_writer import EpisodeWriter
+from lerobot_handshadow.convert.dataset.spec import DatasetSpec
 from lerobot_handshadow.convert.errors import ConversionError
-from lerobot_handshadow.convert.extrinsics import camera_to_base
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
-from lerobot_handshadow.convert.retarget import retarget
-from lerobot_handshadow.convert.trajectory import Trajectory
+from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, open_recording
+from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
 from lerobot_handshadow.robot.so101 import BUILTIN_URDF
 
@@ -129,9 +131,6 @@ def _write_metadata(
     fps: float,
 ) -> None:
     """Our files beside LeRobot's: per-episode trajectories and plots, quality, camera, config."""
-    from lerobot_handshadow.preview.panels import CameraModel
-    from lerobot_handshadow.preview.sources import save_camera_model
-
     meta = staging / HANDSHADOW_META
     meta.mkdir(parents=True, exist_ok=True)
     for index, trajectory in enumerate(trajectories):

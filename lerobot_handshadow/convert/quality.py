@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_handshadow.convert.trajectory import Trajectory
+from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain
 from lerobot_handshadow.robot.so101 import MOTORS, JointLimits
 

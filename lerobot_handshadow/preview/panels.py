@@ -16,31 +16,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lerobot_handshadow.convert.lens import project_points
-from lerobot_handshadow.types import Intrinsics, RigidTransform
+from lerobot_handshadow.camera.model import CameraModel
 
 HAND_BONES = np.array([
     (0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (5, 9), (9, 10), (10, 11), (11, 12),
     (9, 13), (13, 14), (14, 15), (15, 16), (13, 17), (17, 18), (18, 19), (19, 20), (0, 17),
 ])
 """MediaPipe's 21-landmark hand skeleton as (parent, child) landmark index pairs."""
-
-@dataclass(frozen=True)
-class CameraModel:
-    """The colour camera: intrinsics and pose in the robot base frame."""
-
-    intrinsics: Intrinsics
-    T_base_cam: RigidTransform
-    """``p_base_m = R @ p_cam_m + t_m``."""
-
-    def project(self, p_base_m: np.ndarray) -> np.ndarray:
-        """Base-frame points (N, 3) → pixels (N, 2); NaN for points behind the camera."""
-        p_cam_m = self.T_base_cam.inverse().apply(np.asarray(p_base_m, dtype=np.float64).reshape(-1, 3))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv_px = project_points(self.intrinsics, p_cam_m)
-        uv_px[p_cam_m[:, 2] <= 1e-6] = np.nan
-        return uv_px
-
 
 @dataclass
 class PanelConfig:

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_handshadow.preview.panels import HAND_BONES, CameraModel
+from lerobot_handshadow.camera.model import CameraModel
+from lerobot_handshadow.preview.panels import HAND_BONES
 
 try:
     import rerun as rr

@@ -13,18 +13,16 @@ colour camera model, ``save_camera_model``). Whatever is absent is simply not dr
 from __future__ import annotations
 
 import abc
-import json
 import logging
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from lerobot_handshadow.preview.panels import CameraModel
+from lerobot_handshadow.camera.model import CameraModel, load_camera_model
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, ActionUnits, action_to_joints
-from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 logger = logging.getLogger(__name__)
 
@@ -63,23 +61,6 @@ class PreviewSource(abc.ABC):
 
     def close(self) -> None:  # noqa: B027 (optional hook: only sources holding files override it)
         """Release files."""
-
-
-def save_camera_model(path: Path, camera: CameraModel) -> None:
-    """Write ``camera`` as JSON (intrinsics fields and the 4×4 ``T_base_cam``) for later previews."""
-    payload = {"intrinsics": asdict(camera.intrinsics), "T_base_cam": camera.T_base_cam.matrix.tolist()}
-    path.write_text(json.dumps(payload, indent=2))
-
-
-def load_camera_model(path: Path) -> CameraModel:
-    """Read a ``save_camera_model`` file."""
-    payload = json.loads(path.read_text())
-    intrinsics = payload["intrinsics"]
-    T = np.asarray(payload["T_base_cam"], dtype=np.float64)
-    if T.shape != (4, 4):
-        raise ValueError(f"{path}: T_base_cam must be 4×4, got shape {T.shape}")
-    intrinsics = Intrinsics(**{**intrinsics, "coeffs": tuple(intrinsics["coeffs"])})
-    return CameraModel(intrinsics, RigidTransform(T[:3, :3], T[:3, 3]))
 
 
 def _dataset_units(meta_dir: Path) -> ActionUnits:
@@ -171,10 +152,10 @@ class BagSource(PreviewSource):
     """A RealSense ``.bag`` run through the converter's detection and retargeting (no dataset written)."""
 
     def __init__(self, bag: Path, config_path: Path | None = None, progress: bool = True) -> None:
-        from lerobot_handshadow.convert.bag_reader import open_recording
+        from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
         from lerobot_handshadow.convert.config import load_config
-        from lerobot_handshadow.convert.extrinsics import camera_to_base
         from lerobot_handshadow.convert.pipeline import retarget_recording
+        from lerobot_handshadow.convert.recording.bag_reader import open_recording
         from lerobot_handshadow.robot.kinematics import load_chain
         from lerobot_handshadow.robot.so101 import BUILTIN_URDF
 

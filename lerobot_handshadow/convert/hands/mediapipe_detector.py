@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_handshadow.convert.hand_model import ensure_hand_model
 from lerobot_handshadow.convert.hands.detector import HandDetector
+from lerobot_handshadow.convert.hands.hand_model import ensure_hand_model
 from lerobot_handshadow.types import NUM_LANDMARKS, HandDetection
 
 logger = logging.getLogger(__name__)
@@ -99,7 +99,8 @@ class MediaPipeHandDetector(HandDetector):
         if not model_path.is_file():
             raise FileNotFoundError(
                 f"hand model {model_path} does not exist; set model_path to a hand_landmarker.task "
-                "bundle or leave it empty to provision one (python -m lerobot_handshadow.convert.hand_model)"
+                "bundle or leave it empty to provision one "
+                "(python -m lerobot_handshadow.convert.hands.hand_model)"
             )
         try:
             self._landmarker = _video_landmarker(model_path, self.config)

@@ -1,0 +1,76 @@
+"""Pass 1 (observe): parallel detection keeps timeline order and matches a single detector."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks
+from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
+from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig, HandSelector
+from lerobot_handshadow.convert.observe import ObserveConfig, observe_hand
+from lerobot_handshadow.convert.recording.bag_reader import open_recording
+
+
+def _observe(converted_dataset, workers: int, align_batch_frames: int = 8, on_frame=None):
+    config = ObserveConfig(
+        detect_workers=workers, chunk_frames=7, warmup_frames=2, align_batch_frames=align_batch_frames
+    )
+    detectors = [ReplayDetector(converted_dataset.landmarks) for _ in range(workers)]
+    with open_recording(converted_dataset.bag) as recording:
+        return observe_hand(
+            recording,
+            detectors,
+            HandSelector(HandSelectionConfig()),
+            DeprojectConfig(),
+            converted_dataset.fps,
+            progress=False,
+            config=config,
+            on_frame=on_frame,
+        )
+
+
+def test_parallel_detectors_give_the_sequential_result_in_order(converted_dataset) -> None:
+    one, three = _observe(converted_dataset, 1), _observe(converted_dataset, 3)
+    np.testing.assert_array_equal(three.t_s, one.t_s)
+    # a replay file does not track, so every chunk's track agrees with the one before and takes over
+    assert one.chunks is None and three.chunks is not None
+    assert three.chunks.handoffs == three.chunks.chunks - 1 > 0 and three.chunks.continued == 0
+    assert np.all(np.diff(three.t_s) > 0)
+    np.testing.assert_array_equal(three.detected, one.detected)
+    np.testing.assert_allclose(three.p_cam_m, one.p_cam_m, equal_nan=True)
+    # the two frames without a hand in the replay file are missing, the rest deprojected
+    assert not one.detected[20] and not one.detected[21] and one.hand_accepted[one.detected].all()
+    truth = converted_dataset.truth
+    error_mm = np.linalg.norm(one.p_cam_m[one.detected] - truth.p_cam_m[one.detected], axis=-1) * 1e3
+    assert np.nanmedian(error_mm) < 15.0  # depth of the visible surface, not the joint centre
+
+
+def test_window_alignment_deprojects_like_the_full_frame(converted_dataset) -> None:
+    """Pass 1 aligns depth only in the landmark windows; the 3-D landmarks equal a full-frame run's."""
+    obs = _observe(converted_dataset, 1)
+    with open_recording(converted_dataset.bag) as recording:
+        aligner, intr = recording.aligner, recording.color_intrinsics
+        checked = 0
+        for frame in recording.iter_frames(fps=converted_dataset.fps, with_depth=True, align=False):
+            k = frame.index
+            if not obs.detected[k] or k % 5:
+                continue
+            full = deproject_landmarks(obs.uv_px[k], aligner.align(frame.depth_raw), intr, DeprojectConfig())
+            np.testing.assert_array_equal(obs.p_cam_m[k], full.p_cam_m)
+            assert obs.hand_accepted[k] == full.accepted
+            checked += 1
+    assert checked >= 10
+
+
+def test_frames_aligned_in_batches_give_the_frame_by_frame_result_and_callbacks_in_order(
+    converted_dataset,
+) -> None:
+    """Batches of 5 (not dividing the frame count, one batch holding the frames without a hand)
+    give what one frame at a time gives, and ``on_frame`` sees every frame once, in order."""
+    calls: list[tuple[int, bool]] = []
+    one = _observe(converted_dataset, 1, align_batch_frames=1)
+    five = _observe(converted_dataset, 1, align_batch_frames=5, on_frame=lambda k, ok: calls.append((k, ok)))
+    assert len(one.t_s) % 5 != 0
+    for name in ("t_s", "uv_px", "detected", "p_cam_m", "landmark_valid", "hand_accepted"):
+        np.testing.assert_array_equal(getattr(five, name), getattr(one, name), err_msg=name)
+    assert calls == [(k, bool(ok)) for k, ok in enumerate(one.hand_accepted)]
