@@ -6,6 +6,7 @@ import argparse
 import logging
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from lerobot_handshadow.convert.dataset.fast_exit import exit_now
 from lerobot_handshadow.convert.dataset.writer_process import warm_writer
@@ -19,6 +20,11 @@ examples:
   # every .bag in a folder, your own camera pose and IK settings, replace an earlier dataset
   python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/pick_cube --root data/pick_cube \\
       --config configs/my_camera.yaml --overwrite
+  # hundreds of recordings: 2 shard tasks at once on this machine, or on a Slurm cluster; re-running
+  # the same command after an interruption converts only the shards not finished
+  python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/ds --workers 2 --on-error skip
+  python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/ds --executor slurm \
+      --workers 64 --shards 200 --slurm-partition cpu --logs-dir /shared/logs/ds
   # the built-in sample (a rendered hand doing a pick-and-place), no recording needed
   python -m lerobot_handshadow.convert --sample --repo-id local/handshadow_sample --root outputs/sample
 
@@ -82,6 +88,29 @@ def build_parser() -> argparse.ArgumentParser:
     opts.add_argument(
         "--depth-video", action="store_true", help="also store the aligned depth as a LeRobot depth video"
     )
+    opts.add_argument(
+        "--on-error",
+        choices=["fail", "skip"],
+        default="fail",
+        help="a recording that cannot be converted fails the run (default), or is left out and listed "
+        "in the quality report",
+    )
+    many = parser.add_argument_group("many recordings (sharded over datatrove tasks, then aggregated)")
+    many.add_argument(
+        "--workers", type=int, default=1, help="shard tasks at once (default 1: one process, no shards)"
+    )
+    many.add_argument("--shards", type=int, default=None, help="shard tasks in all (default: --workers)")
+    many.add_argument(
+        "--executor", choices=["local", "slurm"], default="local", help="run shards here, or submit to Slurm"
+    )
+    many.add_argument(
+        "--logs-dir", type=Path, default=None, help="per-shard logs (default: <root>.logs beside the dataset)"
+    )
+    many.add_argument("--slurm-partition", default=None, help="Slurm partition (default: the cluster's)")
+    many.add_argument("--slurm-cpus-per-task", type=int, default=2, help="cores per shard task (default 2)")
+    many.add_argument("--slurm-mem-per-cpu-gb", type=int, default=2, help="memory per core in GB (default 2)")
+    many.add_argument("--slurm-time", default="04:00:00", help="time limit per shard task (default 04:00:00)")
+    many.add_argument("--slurm-job-name", default="handshadow", help="Slurm job name (default handshadow)")
     opts.add_argument("--no-progress", action="store_true", help="no progress bars")
     opts.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return parser
@@ -127,7 +156,7 @@ def _convert(args: argparse.Namespace) -> int:
     from lerobot_handshadow.convert.config import load_config
     from lerobot_handshadow.convert.dataset.dataset_writer import default_root
     from lerobot_handshadow.convert.pipeline import convert_recordings
-    from lerobot_handshadow.convert.quality import format_table
+    from lerobot_handshadow.convert.quality import format_skipped, format_table
 
     try:
         config = load_config(args.config)
@@ -156,16 +185,22 @@ def _convert(args: argparse.Namespace) -> int:
                 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
 
                 detector = ReplayDetector(args.landmarks)
-            result = convert_recordings(
-                bags,
-                args.repo_id,
-                root,
-                config,
-                overwrite=args.overwrite,
-                push_to_hub=args.push_to_hub,
-                progress=not args.no_progress,
-                detector=detector,
-            )
+            if args.workers > 1 or args.executor == "slurm":
+                result = _convert_sharded(args, bags, root, config)
+                if result is None:
+                    return 0  # submitted to Slurm
+            else:
+                result = convert_recordings(
+                    bags,
+                    args.repo_id,
+                    root,
+                    config,
+                    overwrite=args.overwrite,
+                    push_to_hub=args.push_to_hub,
+                    progress=not args.no_progress,
+                    detector=detector,
+                    on_error=args.on_error,
+                )
     except KeyboardInterrupt:
         logger.error("interrupted: nothing was written")
         return 130
@@ -173,11 +208,33 @@ def _convert(args: argparse.Namespace) -> int:
         logger.error("%s", err)
         return 1
     print(format_table(result.reports))
+    if result.skipped:
+        print(format_skipped(result.skipped))
     print(
         f"\ndataset written to {result.root} ({len(result.reports)} episode(s)); "
         f"quality report in {result.root / 'meta' / 'handshadow'}"
     )
     return 0
+
+
+def _convert_sharded(args: argparse.Namespace, bags: list[Path], root: Path, config: Any) -> Any:
+    """``--workers`` / ``--executor slurm``: the recordings over datatrove shard tasks."""
+    from lerobot_handshadow.convert.distributed import SlurmOptions, convert_distributed
+
+    if args.landmarks or args.push_to_hub:
+        raise ValueError("--landmarks and --push-to-hub go with a single-process run (--workers 1)")
+    slurm = SlurmOptions(
+        partition=args.slurm_partition,
+        cpus_per_task=args.slurm_cpus_per_task,
+        mem_per_cpu_gb=args.slurm_mem_per_cpu_gb,
+        time=args.slurm_time,
+        job_name=args.slurm_job_name,
+    )
+    return convert_distributed(
+        bags, args.repo_id, root, config, workers=args.workers, shards=args.shards, on_error=args.on_error,
+        overwrite=args.overwrite, progress=not args.no_progress, logs=args.logs_dir, executor=args.executor,
+        slurm=slurm, verbose=args.verbose,
+    )
 
 
 if __name__ == "__main__":

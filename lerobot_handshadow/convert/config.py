@@ -9,6 +9,7 @@ Every field has a documented default; a YAML file (``--config``) overrides any s
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,6 +81,11 @@ def load_config(path: str | Path | None) -> ConvertConfig:
             if isinstance(err.__cause__, ValueError):  # a field's own check: its message says what to do
                 raise ValueError(f"{path}: {err.__cause__}") from None
             raise
+
+
+def load_config_text(text: str) -> ConvertConfig:
+    """A configuration saved by :func:`dump_config` (e.g. a distributed run's manifest)."""
+    return draccus.load(ConvertConfig, io.StringIO(text))
 
 
 def dump_config(config: ConvertConfig) -> str:

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -29,12 +30,12 @@ from lerobot_handshadow.convert.dataset.dataset_writer import (
 )
 from lerobot_handshadow.convert.dataset.episode_writer import EpisodeWriter
 from lerobot_handshadow.convert.dataset.spec import DatasetSpec
-from lerobot_handshadow.convert.errors import ConversionError
+from lerobot_handshadow.convert.errors import ConversionError, DatasetWriteError, NoEpisodeError
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
-from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, open_recording
+from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, RecordingError, open_recording
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
 from lerobot_handshadow.robot.so101 import BUILTIN_URDF
@@ -43,11 +44,16 @@ __all__ = ["ConversionError", "ConversionResult", "convert_recordings", "retarge
 
 logger = logging.getLogger(__name__)
 
+OnError = Literal["fail", "skip"]
+"""What a recording that cannot be converted does to the run: fail it, or be left out and reported."""
+
 
 @dataclass
 class ConversionResult:
     root: Path
     reports: list[quality.EpisodeQuality]
+    skipped: list[quality.SkippedRecording] = field(default_factory=list)
+    """Recordings left out with ``on_error="skip"``, each with its error."""
 
 
 def retarget_recording(
@@ -129,6 +135,7 @@ def _write_metadata(
     reports: list[quality.EpisodeQuality],
     config: ConvertConfig,
     fps: float,
+    skipped: list[quality.SkippedRecording],
 ) -> None:
     """Our files beside LeRobot's: per-episode trajectories and plots, quality, camera, config."""
     meta = staging / HANDSHADOW_META
@@ -137,6 +144,7 @@ def _write_metadata(
         trajectory.save(meta / f"episode_{index:06d}.npz")
         quality.plot_episode(trajectory, fps, meta / f"episode_{index:06d}.png")
     quality.save_reports(reports, meta / "quality.json")
+    quality.save_skipped(skipped, meta / "skipped.json")
     camera = CameraModel(recordings[0].color_intrinsics, camera_to_base(config.camera))
     save_camera_model(meta / "camera.json", camera)
     (meta / "config.yaml").write_text(dump_config(config))
@@ -152,16 +160,20 @@ def convert_recordings(
     push_to_hub: bool = False,
     detector: HandDetector | None = None,
     progress: bool = True,
+    on_error: OnError = "fail",
 ) -> ConversionResult:
     """Convert ``bags`` (one episode each) into a LeRobotDataset at ``root``.
 
-    Nothing is left at ``root`` unless every recording converts; an existing dataset there is
-    replaced only with ``overwrite`` and only once the new one is complete.
+    Nothing is left at ``root`` unless every recording converts (``on_error="fail"``) or at least
+    one does (``"skip"``: a recording that cannot be read or gives no episode is left out, with its
+    error in the report); an existing dataset there is replaced only with ``overwrite`` and only
+    once the new one is complete.
     """
     if not bags:
         raise ValueError("no recordings given")
     check_root(root, overwrite)  # fail before any work
-    recordings = [open_recording(path) for path in bags]  # validates every bag before any work
+    skipped: list[quality.SkippedRecording] = []
+    recordings = _open_all(bags, on_error, skipped)  # validates every bag before any work
     try:
         fps = config.fps or recordings[0].color_fps
         if round(fps) != fps:
@@ -180,16 +192,23 @@ def convert_recordings(
             trajectories: list[Trajectory] = []
             try:
                 chain = load_chain(config.urdf or BUILTIN_URDF)
+                converted: list[RealSenseRecording] = []
                 for recording in recordings:
-                    trajectories.append(
-                        _convert_episode(writer, recording, config, fps, chain, detector, progress)
-                    )
+                    try:
+                        trajectories.append(
+                            _convert_episode(writer, recording, config, fps, chain, detector, progress)
+                        )
+                        converted.append(recording)
+                    except (RecordingError, ConversionError) as err:
+                        _skip_or_raise(recording.path, err, on_error, skipped)
+                if not converted:
+                    raise NoEpisodeError(_none_converted(skipped), skipped)
                 reports = [
                     quality.evaluate_episode(t, r.path.name, fps, chain)
-                    for t, r in zip(trajectories, recordings, strict=True)
+                    for t, r in zip(trajectories, converted, strict=True)
                 ]
-                writer.wait_created()
-                _write_metadata(staging, recordings, trajectories, reports, config, fps)  # while it encodes
+                writer.wait_created()  # then our files go in while it encodes
+                _write_metadata(staging, converted, trajectories, reports, config, fps, skipped)
             except BaseException:
                 writer.close(failed=True)
                 raise
@@ -201,4 +220,39 @@ def convert_recordings(
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         LeRobotDataset(repo_id, root=root).push_to_hub()
-    return ConversionResult(root=root, reports=reports)
+    return ConversionResult(root=root, reports=reports, skipped=skipped)
+
+
+def _open_all(
+    bags: list[Path], on_error: OnError, skipped: list[quality.SkippedRecording]
+) -> list[RealSenseRecording]:
+    """Open (and so validate) every recording; with ``"skip"`` the unreadable ones are reported."""
+    recordings = []
+    try:
+        for path in bags:
+            try:
+                recordings.append(open_recording(path))
+            except RecordingError as err:
+                _skip_or_raise(path, err, on_error, skipped)
+    except BaseException:
+        for recording in recordings:
+            recording.close()
+        raise
+    if not recordings:
+        raise NoEpisodeError(_none_converted(skipped), skipped)
+    return recordings
+
+
+def _skip_or_raise(
+    path: Path, err: Exception, on_error: OnError, skipped: list[quality.SkippedRecording]
+) -> None:
+    """Record ``err`` of recording ``path`` as skipped, or re-raise it (and any writer failure)."""
+    if on_error == "fail" or isinstance(err, DatasetWriteError):
+        raise err
+    logger.warning("skipping %s: %s", path, err)
+    skipped.append(quality.SkippedRecording(str(path), str(err)))
+
+
+def _none_converted(skipped: list[quality.SkippedRecording]) -> str:
+    reasons = "; ".join(f"{Path(s.recording).name}: {s.error}" for s in skipped)
+    return f"none of the {len(skipped)} recordings gave an episode ({reasons})"

@@ -142,6 +142,28 @@ def save_reports(reports: list[EpisodeQuality], path: Path) -> None:
     path.write_text(json.dumps([r.to_json() for r in reports], indent=2))
 
 
+@dataclass(frozen=True)
+class SkippedRecording:
+    """A recording left out of the dataset (``--on-error skip``), with the error that stopped it."""
+
+    recording: str
+    error: str
+
+
+def save_skipped(skipped: list[SkippedRecording], path: Path) -> None:
+    path.write_text(json.dumps([asdict(s) for s in skipped], indent=2))
+
+
+def load_skipped(path: Path) -> list[SkippedRecording]:
+    """``skipped.json`` of a converted dataset (none if the file is absent)."""
+    return [SkippedRecording(**s) for s in json.loads(path.read_text())] if path.is_file() else []
+
+
+def format_skipped(skipped: list[SkippedRecording]) -> str:
+    """One line per recording left out, for below the report's table."""
+    return "\n".join(f"skipped {Path(s.recording).name}: {s.error}" for s in skipped)
+
+
 def plot_episode(traj: Trajectory, fps: float, path: Path) -> None:
     """PNG: each joint's per-frame IK solution vs the written action, invalid frames shaded."""
     import matplotlib

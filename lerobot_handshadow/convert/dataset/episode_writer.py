@@ -24,7 +24,7 @@ import numpy as np
 
 from lerobot_handshadow.convert.dataset.spec import DatasetSpec
 from lerobot_handshadow.convert.dataset.writer_process import WriterProcess, take_warm
-from lerobot_handshadow.convert.errors import ConversionError
+from lerobot_handshadow.convert.errors import DatasetWriteError
 
 if TYPE_CHECKING:
     pass
@@ -86,7 +86,7 @@ class EpisodeWriter:
         if self._error is None and not self._process.is_alive():
             self._error = f"the writer process exited with code {self._process.exitcode}"
         if self._error is not None:
-            raise ConversionError(f"writing the dataset failed: {self._error}")
+            raise DatasetWriteError(f"writing the dataset failed: {self._error}")
 
     def wait_created(self) -> None:
         """Block until LeRobot has created the dataset folder (``DatasetSpec.root``), so that other
@@ -119,7 +119,7 @@ class EpisodeWriter:
             if self._error is None and self._process.exitcode != 0:
                 self._error = f"the writer process exited with code {self._process.exitcode}"
             if self._error is not None:
-                raise ConversionError(f"writing the dataset failed: {self._error}")
+                raise DatasetWriteError(f"writing the dataset failed: {self._error}")
 
     def _send(self, *message: Any) -> None:
         try:
