@@ -7,8 +7,10 @@ import logging
 import tempfile
 from pathlib import Path
 
+from lerobot_handshadow.convert.dataset.dataset_root import validate_repo_id
 from lerobot_handshadow.convert.dataset.fast_exit import exit_now
 from lerobot_handshadow.convert.dataset.writer_process import warm_writer
+from lerobot_handshadow.convert.errors import Interrupted, stop_signals_interrupt
 
 logger = logging.getLogger("lerobot_handshadow.convert")
 
@@ -77,7 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     opts.add_argument("--task", default=None, help="task text stored with every frame")
     opts.add_argument(
-        "--fps", type=int, default=None, help="output frame rate (default: the colour stream's)"
+        "--fps",
+        type=_positive_int,
+        default=None,
+        help="output frame rate, at most the colour stream's (default: the colour stream's)",
     )
     opts.add_argument(
         "--depth-video", action="store_true", help="also store the aligned depth as a LeRobot depth video"
@@ -85,6 +90,16 @@ def build_parser() -> argparse.ArgumentParser:
     opts.add_argument("--no-progress", action="store_true", help="no progress bars")
     opts.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of frames per second") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} fps: give a rate of at least 1 (or leave --fps out)")
+    return value
 
 
 def collect_bags(paths: list[Path]) -> list[Path]:
@@ -106,16 +121,32 @@ def collect_bags(paths: list[Path]) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """The command line; SIGINT, SIGTERM and SIGHUP stop it cleanly (exit code 128 + signal)."""
+    with stop_signals_interrupt():
+        try:
+            return _main(argv)
+        except KeyboardInterrupt as err:  # before the conversion started: nothing exists yet
+            by = str(err) or "SIGINT"
+            logger.error("interrupted (%s) before the conversion started: nothing was written", by)
+            return err.exit_code if isinstance(err, Interrupted) else 130
+
+
+def _main(argv: list[str] | None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         datefmt="%H:%M:%S",
     )
     if bool(args.bag) == args.sample:
-        build_parser().error("give --bag PATH (one or more) or --sample")
+        parser.error("give --bag PATH (one or more) or --sample")
     if args.landmarks and (args.sample or len(args.bag) != 1):
-        build_parser().error("--landmarks goes with exactly one --bag recording")
+        parser.error("--landmarks goes with exactly one --bag recording")
+    try:
+        validate_repo_id(args.repo_id)
+    except ValueError as err:
+        parser.error(str(err))
     with warm_writer(progress=not args.no_progress):  # the writer's LeRobot import overlaps all below
         return _convert(args)
 
@@ -125,15 +156,16 @@ def _convert(args: argparse.Namespace) -> int:
     import draccus
 
     from lerobot_handshadow.convert.config import load_config
-    from lerobot_handshadow.convert.dataset.dataset_writer import default_root
+    from lerobot_handshadow.convert.dataset.dataset_root import default_root
     from lerobot_handshadow.convert.pipeline import convert_recordings
     from lerobot_handshadow.convert.quality import format_table
 
+    root: Path | None = None
     try:
         config = load_config(args.config)
         if args.task:
             config.task = args.task
-        if args.fps:
+        if args.fps is not None:
             config.fps = args.fps
         if args.depth_video:
             config.output.depth_video = True
@@ -165,10 +197,11 @@ def _convert(args: argparse.Namespace) -> int:
                 push_to_hub=args.push_to_hub,
                 progress=not args.no_progress,
                 detector=detector,
+                inputs=[args.landmarks] if args.landmarks else [],
             )
-    except KeyboardInterrupt:
-        logger.error("interrupted: nothing was written")
-        return 130
+    except KeyboardInterrupt as err:
+        logger.error("%s", _interrupted_message(err, root, args.overwrite))
+        return err.exit_code if isinstance(err, Interrupted) else 130
     except (OSError, ValueError, RuntimeError, draccus.utils.ParsingError) as err:
         logger.error("%s", err)
         return 1
@@ -178,6 +211,17 @@ def _convert(args: argparse.Namespace) -> int:
         f"quality report in {result.root / 'meta' / 'handshadow'}"
     )
     return 0
+
+
+def _interrupted_message(err: KeyboardInterrupt, root: Path | None, overwrite: bool) -> str:
+    """What an interruption left on disk."""
+    by = f"interrupted ({err})" if isinstance(err, Interrupted) else "interrupted"
+    if isinstance(err, Interrupted) and err.written is not None:
+        return f"{by} after the dataset was complete: it is in place at {err.written}"
+    if root is None:
+        return f"{by}: nothing was written"
+    kept = "an existing dataset there is unchanged" if overwrite else "nothing was created there"
+    return f"{by}: no dataset was written to {root} ({kept}; this run's partial files were removed)"
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ alignment and deprojection stay sequential, in timeline order.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,8 +106,8 @@ class HandObservations:
 
 
 def detect_frames(
-    frames: Iterator[RGBDFrame], detectors: Sequence[HandDetector], config: ObserveConfig
-) -> tuple[Iterator[tuple[RGBDFrame, list[HandDetection]]], ChunkStats | None]:
+    frames: Generator[RGBDFrame], detectors: Sequence[HandDetector], config: ObserveConfig
+) -> tuple[Generator[tuple[RGBDFrame, list[HandDetection]]], ChunkStats | None]:
     """``(frame, detections)`` in timeline order, detected in background threads (so that the
     caller's per-frame work overlaps the next detection), and with several detectors the statistics
     of how their chunks were stitched (complete once the iterator is exhausted)."""
@@ -119,7 +119,7 @@ def detect_frames(
         frames, detectors, config.chunk_frames, config.warmup_frames, config.handoff_tolerance_px,
         config.backoff_max_chunks,
     )
-    return iter(chunked), chunked.stats
+    return iter(chunked), chunked.stats  # type: ignore[return-value]  (a generator)
 
 
 def _lift(
@@ -180,14 +180,20 @@ def observe_hand(
     total = int(recording.duration_s * fps) + 1
     detected, chunk_stats = detect_frames(frames, detectors, config)
     batch: list[tuple[RGBDFrame, HandDetection | None]] = []
-    for frame, detections in tqdm(
-        detected, total=total, desc=f"detect {recording.path.name}",
-        unit="frame", disable=not progress
-    ):
-        batch.append((frame, selector.update(detections, frame.t_s)))
-        if len(batch) == config.align_batch_frames:
-            _lift(batch, recording, deproject, columns, on_frame)
-    _lift(batch, recording, deproject, columns, on_frame)
+    try:
+        for frame, detections in tqdm(
+            detected, total=total, desc=f"detect {recording.path.name}",
+            unit="frame", disable=not progress
+        ):
+            batch.append((frame, selector.update(detections, frame.t_s)))
+            if len(batch) == config.align_batch_frames:
+                _lift(batch, recording, deproject, columns, on_frame)
+        _lift(batch, recording, deproject, columns, on_frame)
+    finally:
+        # Stop the detection and reading threads before anything propagates: the traceback keeps
+        # the generators alive, and a detector closed while its thread still detects crashes MediaPipe.
+        detected.close()
+        frames.close()
     if not columns["t"]:
         raise ValueError(f"{recording.path}: the recording has no frames on its timeline")
     if chunk_stats is not None:

@@ -10,7 +10,7 @@ saves the episode with them while pass 1 of the next recording starts.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,15 +21,11 @@ from lerobot_handshadow.convert import quality
 from lerobot_handshadow.convert.actions import retarget
 from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config
-from lerobot_handshadow.convert.dataset.dataset_writer import (
-    HANDSHADOW_META,
-    atomic_dataset_root,
-    check_root,
-    scratch_folder,
-)
+from lerobot_handshadow.convert.dataset.dataset_root import atomic_dataset_root, check_root, validate_repo_id
+from lerobot_handshadow.convert.dataset.dataset_writer import HANDSHADOW_META
 from lerobot_handshadow.convert.dataset.episode_writer import EpisodeWriter
 from lerobot_handshadow.convert.dataset.spec import DatasetSpec
-from lerobot_handshadow.convert.errors import ConversionError
+from lerobot_handshadow.convert.errors import ConversionError, held_interrupts
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
@@ -65,19 +61,21 @@ def retarget_recording(
     ``on_frame(index, hand_accepted)`` is called after pass 1 has processed each timeline frame.
     """
     observe = config.observe
-    if detector is not None:
-        detectors = [detector]
-    else:
-        detectors = [MediaPipeHandDetector(config.detector) for _ in range(observe.detect_workers)]
+    detectors: list[HandDetector] = [] if detector is None else [detector]
     try:
+        if detector is None:
+            with held_interrupts():  # a stop signal inside MediaPipe's start can crash it: after
+                for _ in range(observe.detect_workers):
+                    detectors.append(MediaPipeHandDetector(config.detector))
         obs = observe_hand(
             recording, detectors, HandSelector(config.selection), config.deproject, fps, progress, observe,
             on_frame,
         )
     finally:
         if detector is None:
-            for own in detectors:
-                own.close()
+            with held_interrupts():
+                for own in detectors:
+                    own.close()
     if not obs.detected.any():
         raise ConversionError(f"{recording.path}: no hand was detected in any of its {len(obs.t_s)} frames")
     traj = retarget(obs, config, chain, camera_to_base(config.camera), fps)
@@ -152,15 +150,20 @@ def convert_recordings(
     push_to_hub: bool = False,
     detector: HandDetector | None = None,
     progress: bool = True,
+    inputs: Sequence[Path] = (),
 ) -> ConversionResult:
     """Convert ``bags`` (one episode each) into a LeRobotDataset at ``root``.
 
     Nothing is left at ``root`` unless every recording converts; an existing dataset there is
-    replaced only with ``overwrite`` and only once the new one is complete.
+    replaced only with ``overwrite``, only if it is a LeRobot dataset holding none of the inputs
+    (``bags`` and the other input files ``inputs``, e.g. landmarks), and only once the new one is
+    complete (:mod:`~lerobot_handshadow.convert.dataset.dataset_root`).
     """
     if not bags:
         raise ValueError("no recordings given")
-    check_root(root, overwrite)  # fail before any work
+    validate_repo_id(repo_id)
+    inputs = [*bags, *inputs]
+    root = check_root(root, overwrite, inputs)  # fail before any work
     recordings = [open_recording(path) for path in bags]  # validates every bag before any work
     try:
         fps = config.fps or recordings[0].color_fps
@@ -172,9 +175,11 @@ def convert_recordings(
                 f"all recordings of one dataset need the same colour resolution, got {sorted(sizes)}"
             )
         width, height = sizes.pop()
-        with atomic_dataset_root(root, overwrite) as staging, scratch_folder(staging) as scratch:
+        with atomic_dataset_root(root, overwrite, inputs) as work:
+            staging = work.dataset
             spec = DatasetSpec(
-                repo_id, staging, scratch, int(fps), height, width, config.output, config.task, config.urdf
+                repo_id, staging, work.scratch, int(fps), height, width, config.output, config.task,
+                config.urdf,
             )
             writer = EpisodeWriter(spec, progress)  # first: its imports take seconds, on the other core
             trajectories: list[Trajectory] = []

@@ -1,14 +1,9 @@
-"""LeRobotDataset output with the features lerobot-record writes for so101_follower, written atomically."""
+"""LeRobotDataset output with the features lerobot-record writes for so101_follower (the final move:
+:mod:`.dataset_root`)."""
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
-import shutil
-import tempfile
-import uuid
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -26,18 +21,6 @@ HANDSHADOW_META = Path("meta") / "handshadow"
 """Our extra files inside the dataset: quality report, plots, per-frame trajectories, config."""
 
 
-def default_root(repo_id: str) -> Path:
-    """Where LeRobot keeps dataset ``repo_id`` locally, ``$HF_LEROBOT_HOME/<repo_id>``
-    (``lerobot.utils.constants.HF_LEROBOT_HOME``, which takes 2.6 s to import with torch)."""
-    from huggingface_hub.constants import HF_HOME
-
-    return Path(os.getenv("HF_LEROBOT_HOME", Path(HF_HOME) / "lerobot")).expanduser() / repo_id
-
-
-class OutputError(RuntimeError):
-    """The dataset root cannot be written (exists without --overwrite, not writable, ...)."""
-
-
 def dataset_features(height: int, width: int, output: OutputConfig) -> dict[str, dict]:
     """Feature spec built the way lerobot-record builds it from the follower's hardware features."""
     from lerobot.utils.feature_utils import hw_to_dataset_features  # imports torch: only where needed
@@ -52,67 +35,6 @@ def dataset_features(height: int, width: int, output: OutputConfig) -> dict[str,
         **hw_to_dataset_features(joints, "action"),
         **hw_to_dataset_features({**joints, **cameras}, "observation"),
     }
-
-
-def check_root(root: Path, overwrite: bool) -> None:
-    """Fail before any work if ``root`` cannot receive a dataset. Creates nothing."""
-    if root.exists() and not root.is_dir():
-        raise OutputError(f"{root} exists and is not a directory")
-    if root.exists() and not overwrite:
-        raise OutputError(
-            f"{root} already exists; pass --overwrite to replace it (it is kept untouched otherwise)"
-        )
-    parent = root.parent
-    ancestor = parent
-    while not ancestor.exists():
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise OutputError(
-            f"cannot create the dataset's parent folder {parent}: {ancestor} is not a directory"
-        )
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise OutputError(f"cannot create the dataset in {parent}: {ancestor} is not writable")
-
-
-@contextlib.contextmanager
-def atomic_dataset_root(root: Path, overwrite: bool) -> Iterator[Path]:
-    """Yield a fresh temporary path beside ``root``; on success move it to ``root``.
-
-    On any exception (or Ctrl-C) the temporary folder (and any parent folder made for it) is
-    deleted and an existing ``root`` is left exactly as it was. With ``overwrite`` an existing
-    ``root`` is replaced only after the new dataset is complete.
-    """
-    check_root(root, overwrite)
-    created = [folder for folder in (root.parent, *root.parent.parents) if not folder.exists()]
-    root.parent.mkdir(parents=True, exist_ok=True)
-    token = uuid.uuid4().hex[:8]
-    staging = root.parent / f".{root.name}.partial-{token}"
-    try:
-        yield staging
-        if not staging.is_dir():
-            raise OutputError(f"no dataset was written to {staging}")
-        old = root.parent / f".{root.name}.old-{token}"
-        if root.exists():
-            root.rename(old)
-        staging.rename(root)
-        shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        for folder in created:  # the parent folders this call made, innermost first, if still empty
-            with contextlib.suppress(OSError):
-                folder.rmdir()
-        raise
-
-
-@contextlib.contextmanager
-def scratch_folder(staging: Path) -> Iterator[Path]:
-    """A fresh folder beside ``staging`` (same file system: finished videos are moved, not copied),
-    removed on exit."""
-    scratch = Path(tempfile.mkdtemp(prefix=f"{staging.name}.videos-", dir=staging.parent))
-    try:
-        yield scratch
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def camera_images(

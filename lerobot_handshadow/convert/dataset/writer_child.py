@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -34,6 +33,7 @@ from lerobot_handshadow.convert.dataset.dataset_writer import (
 from lerobot_handshadow.convert.dataset.fast_exit import exit_now
 from lerobot_handshadow.convert.dataset.spec import DatasetSpec
 from lerobot_handshadow.convert.errors import ConversionError
+from lerobot_handshadow.convert.recording.bag_chunks import watch_recordings
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
 from lerobot_handshadow.convert.recording.frame_gate import Fate, FrameGate
 
@@ -62,7 +62,7 @@ def child_main(conn: Connection, progress: bool, log_level: int) -> None:
     The first message is ``("spec", DatasetSpec)``; a parent that closes the pipe before sending it
     ends the process, which has written nothing.
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it then closes us
+    watch_recordings()  # a recording truncated while mapped fails its reading, not this process
     logging.basicConfig(level=log_level, format=LOG_FORMAT, datefmt="%H:%M:%S")
     # tqdm's default lock is a multiprocessing semaphore, which the exit below would leave to the
     # resource tracker (a "leaked semaphore" warning); the bars of this process need a thread lock.

@@ -10,8 +10,12 @@ dataset (``DatasetSpec``) later, from the :class:`~episode_writer.EpisodeWriter`
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import logging
 import multiprocessing
+import os
+import signal
+import sys
 from collections.abc import Iterator
 from multiprocessing.connection import Connection
 
@@ -29,7 +33,7 @@ class WriterProcess:
         """The parent's log level when it started, the child's level."""
         self.process = context.Process(
             target=_child_entry,
-            args=(child_conn, progress, self.log_level),
+            args=(child_conn, progress, self.log_level, os.getpid()),
             name="handshadow-writer",
             daemon=True,
         )
@@ -37,10 +41,13 @@ class WriterProcess:
         child_conn.close()
 
     def stop(self) -> None:
-        """End a process that was never given a dataset: it has written nothing, so it is not waited for."""
-        self.process.terminate()
-        self.process.join()
+        """End a process that was never given a dataset: it has written nothing. Closing the pipe
+        ends it (it ignores stop signals, which are the parent's); it is killed if still alive 5 s on."""
         self.conn.close()
+        self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
 
 
 _warm: list[WriterProcess] = []
@@ -72,7 +79,22 @@ def take_warm(progress: bool) -> WriterProcess | None:
     return None
 
 
-def _child_entry(conn: Connection, progress: bool, log_level: int) -> None:
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Stop signals are the parent's (it then closes this process); if the parent dies without
+    closing it (SIGKILL, a crash), the kernel kills this process too (Linux ``PR_SET_PDEATHSIG``)."""
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent_pid:  # the parent died before the line above
+        os._exit(1)
+
+
+def _child_entry(conn: Connection, progress: bool, log_level: int, parent_pid: int) -> None:
+    _die_with_parent(parent_pid)
     from lerobot_handshadow.convert.dataset.writer_child import child_main
 
     child_main(conn, progress, log_level)

@@ -14,14 +14,26 @@ The record header is checked against the index (a message record of that connect
 record time); anything else raises rosbags' :class:`~rosbags.rosbag1.ReaderError`. Payloads
 are read-only ``uint8`` arrays that keep what they view alive: they stay valid after the reader
 closes, and can be shared (a frame used for two output frames).
+
+A mapped file that shrinks would kill the process (SIGBUS) when a page past its new end is touched.
+So the file is mapped under a read *lease* (``F_SETLEASE``): another process that truncates it or
+opens it for writing waits (at most ``/proc/sys/fs/lease-break-time``, 45 s by default) until this
+process has let go of the file, and this process gets SIGIO (:func:`watch_recordings`); the next
+payload read then raises :class:`RecordingChangedError`, and the conversion stops with an error instead
+of reading a changing file. Where no lease can be had (a file of another user, a file system
+without leases, one open for writing already) each payload is checked against the file's size.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import logging
 import mmap
 import os
+import signal
 import struct
+import threading
 from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -31,9 +43,49 @@ from rosbags.interfaces import Connection
 from rosbags.rosbag1 import Reader, ReaderError
 from rosbags.rosbag1.reader import Chunk, Compression, IndexData, RecordType, decompressors
 
+logger = logging.getLogger(__name__)
+
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<II")
 _NO_COMPRESSION = decompressors[Compression.NONE.value]
+
+
+class RecordingChangedError(ReaderError):
+    """The file was truncated or opened for writing by another process while being read."""
+
+
+class _LeaseBreaks:
+    count = 0
+    """SIGIO signals received: a lease of one of this process's recordings is being broken."""
+
+
+def _on_lease_break(_signum: int, _frame: object) -> None:
+    _LeaseBreaks.count += 1
+
+
+def watch_recordings() -> bool:
+    """Let recordings opened from now on be mapped under a lease (main thread only: it installs
+    the SIGIO handler, whose default would end the process). Returns whether leases are in use."""
+    if signal.getsignal(signal.SIGIO) is _on_lease_break:
+        return True
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    if signal.getsignal(signal.SIGIO) not in (signal.SIG_DFL, None):
+        return False  # someone else's SIGIO handler: leave it alone
+    signal.signal(signal.SIGIO, _on_lease_break)
+    return True
+
+
+def _take_lease(fd: int) -> bool:
+    """A read lease on ``fd`` if possible (see the module)."""
+    if not hasattr(fcntl, "F_SETLEASE") or not watch_recordings():
+        return False
+    try:
+        fcntl.fcntl(fd, fcntl.F_SETLEASE, fcntl.F_RDLCK)
+    except OSError as err:  # EAGAIN: open for writing; EACCES: not our file; EINVAL: no leases here
+        logger.debug("no lease on the recording (%s): payloads are checked against its size", err)
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -128,6 +180,8 @@ class IndexedMessageReader:
         self._map: mmap.mmap | None = None
         self._released = 0
         """File offset up to which the mapping was last given back (page-aligned)."""
+        self._leased = False
+        self._breaks_seen = 0
 
     def messages(self, conn: Connection) -> Iterator[BagMessage]:
         """Every message of ``conn`` in record-time order (the order of rosbags' ``messages()``)."""
@@ -161,8 +215,23 @@ class IndexedMessageReader:
                 f"record time {sec * 10**9 + nsec} ns does not match the index ({entry.time} ns)"
             )
         if isinstance(chunk, _MappedChunk):
+            self._check_unchanged(chunk.start + data_pos + data_len)
             self._release_behind(chunk.start + data_pos)
         return chunk.read(data_pos, data_len)
+
+    def _check_unchanged(self, end: int) -> None:
+        """Raise :class:`RecordingChangedError` if the mapped file is being changed (its lease broken)
+        or, without a lease, no longer reaches ``end``."""
+        if self._leased:
+            if _LeaseBreaks.count == self._breaks_seen:
+                return
+            self._breaks_seen = _LeaseBreaks.count
+            assert self._reader.bio is not None
+            if fcntl.fcntl(self._reader.bio.fileno(), fcntl.F_GETLEASE) == fcntl.F_RDLCK:
+                return  # another recording's lease
+        elif self._reader.bio is not None and os.fstat(self._reader.bio.fileno()).st_size >= end:
+            return
+        raise RecordingChangedError("the file was truncated or opened for writing while being read")
 
     def _release_behind(self, offset: int) -> None:
         """Give every page more than ``mapped_behind_bytes`` before file ``offset`` back to the page
@@ -216,6 +285,8 @@ class IndexedMessageReader:
         chunk = self._reader.chunks[chunk_pos]
         if chunk.decompressor is _NO_COMPRESSION:
             if self._map is None:
+                self._leased = _take_lease(fd)
+                self._breaks_seen = _LeaseBreaks.count
                 self._map = mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
             return _MappedChunk(self._map, chunk)
         cached = self._cache.get(chunk_pos)

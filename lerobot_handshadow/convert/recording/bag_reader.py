@@ -50,6 +50,7 @@ from lerobot_handshadow.convert.recording.bag_chunks import (
     BagMessage,
     IndexedMessageReader,
     MessageReaderConfig,
+    RecordingChangedError,
 )
 from lerobot_handshadow.convert.recording.ros1_messages import layout_for
 from lerobot_handshadow.convert.recording.timeline import ConstantRateTimeline, TimelineReport
@@ -441,6 +442,11 @@ class RealSenseRecording:
     def _messages(self, conn: Connection) -> Iterator[BagMessage]:
         try:
             yield from self._payloads.messages(conn)
+        except RecordingChangedError:
+            raise self._error(
+                "the file changed while it was being read (truncated, or opened for writing by another "
+                "process); convert it once nothing writes to it any more, or convert a copy"
+            ) from None
         except ReaderError as err:
             raise self._corrupt(conn, err) from None
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import queue
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable
 
 _END = object()
 
 
-def prefetch[T](items: Iterable[T], depth: int = 8) -> Iterator[T]:
+def prefetch[T](items: Iterable[T], depth: int = 8) -> Generator[T]:
     """Yield ``items`` in order, produced up to ``depth`` ahead by a worker thread.
 
     Exceptions raised by the producer are re-raised in the consumer. Closing the generator early
