@@ -7,6 +7,7 @@ Units are the follower's action units (``use_degrees=True``: arm degrees, 0 = mi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -32,10 +33,15 @@ class HandshadowConfig(TeleoperatorConfig):
     """Replay of a converted hand-shadowing dataset.
 
     Smooth start: ``get_action`` sees no observation, so the teleoperator cannot know where the arm
-    stands. It returns the first action for ``lead_in_s`` seconds before playing; the follower's own
-    ``--robot.max_relative_target`` (degrees per frame, against the *measured* position) turns that
-    into a bounded-speed approach. Always set it on a real arm (e.g. ``3``: at most 90 °/s at 30 fps)
-    and make ``lead_in_s`` long enough for the largest move: ``lead_in_s ≥ max |Δ| / (cap · fps)``.
+    stands. It assumes the arm is at ``start_action`` (default: every arm joint at 0, the middle of
+    its calibrated range, gripper half open): its first goal is at most ``max_step`` from there, it
+    ramps to the first action at ``transition_speed`` and holds that for ``lead_in_s`` seconds
+    before playing. Put the arm near ``start_action`` before recording (or pass your arm's pose).
+    An arm elsewhere still receives a first goal up to its distance from ``start_action`` away:
+    the follower's own ``--robot.max_relative_target`` (action units per frame, against the
+    *measured* position) bounds that one. Always set it on a real arm (e.g. ``3``: at most 90 °/s
+    at 30 fps) and make ``lead_in_s`` long enough for the largest move:
+    ``lead_in_s ≥ max |Δ| / (cap · fps)``.
     """
 
     repo_id: str = ""
@@ -58,7 +64,11 @@ class HandshadowConfig(TeleoperatorConfig):
     max_step: float = 10.0
     """Safety cap of the change of any action value between two consecutive ``get_action`` calls."""
     use_degrees: bool = True
-    """Action units of the source and the follower (``--robot.use_degrees``): degrees, else [-100, 100]."""
+    """Action units of the source and the follower (``--robot.use_degrees``): degrees, else [-100, 100].
+    A converted dataset records its units (``meta/handshadow/config.yaml``); they must match."""
+    start_action: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 50.0])
+    """Where the arm is assumed to stand when replay starts (6 values in the follower's units): the
+    first goal is at most ``max_step`` from it. Set it to the first action to start there directly."""
     robot_types: list[str] = field(default_factory=lambda: list(COMPATIBLE_ROBOT_TYPES))
     """Accepted source ``robot_type`` values."""
 
@@ -78,3 +88,8 @@ class HandshadowConfig(TeleoperatorConfig):
                 f">= 0; got {bad or ''} lead_in_s={self.lead_in_s} fps={self.fps}"
             )
         self.after_end = AfterEnd(self.after_end)
+        if len(self.start_action) != 6 or not all(math.isfinite(v) for v in self.start_action):
+            raise ValueError(
+                f"--teleop.start_action must be 6 finite values (arm joints, gripper), got "
+                f"{self.start_action}"
+            )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -228,8 +229,9 @@ def test_interrupted_conversion_leaves_the_old_dataset(converted_dataset, tmp_pa
     from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
 
     root = tmp_path / "ds"
-    root.mkdir()
+    shutil.copytree(converted_dataset.root, root)  # --overwrite replaces only a LeRobot dataset
     (root / "precious.txt").write_text("earlier dataset")
+    before = sorted(p.name for p in root.iterdir())
 
     class CtrlC(ReplayDetector):  # Ctrl-C halfway through pass 1, while the writer streams the video
         def detect(self, color_rgb: np.ndarray, t_s: float) -> list:
@@ -245,7 +247,7 @@ def test_interrupted_conversion_leaves_the_old_dataset(converted_dataset, tmp_pa
 
     with pytest.raises(KeyboardInterrupt):
         convert(CtrlC(converted_dataset.landmarks))
-    assert sorted(p.name for p in root.iterdir()) == ["precious.txt"]
+    assert sorted(p.name for p in root.iterdir()) == before
     assert _leftovers(tmp_path) == []
     convert(ReplayDetector(converted_dataset.landmarks))
     assert not (root / "precious.txt").exists() and (root / "meta" / "info.json").exists()

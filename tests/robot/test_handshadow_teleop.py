@@ -44,8 +44,9 @@ def test_plays_lead_in_then_the_episode_then_holds(
     two_episodes: tuple[Path, list[np.ndarray]], tmp_path: Path
 ) -> None:
     root, (ep0, _) = two_episodes
-    teleop = _teleop(root, tmp_path, lead_in_s=0.5)
+    teleop = _teleop(root, tmp_path, lead_in_s=0.5, start_action=ep0[0].tolist())
     teleop.connect()
+    assert teleop.approach_frames == 0  # the arm stands at the first action already
     lead_in = teleop.lead_in_frames
     assert lead_in == 15
     assert teleop.duration_s == pytest.approx((lead_in + len(ep0)) / FPS)
@@ -62,7 +63,9 @@ def test_several_episodes_play_in_order_with_a_bounded_speed_ramp_between(
 ) -> None:
     root, (ep0, ep1) = two_episodes
     speed = 40.0
-    teleop = _teleop(root, tmp_path, episodes=[1, 0], lead_in_s=0.2, transition_speed=speed)
+    teleop = _teleop(
+        root, tmp_path, episodes=[1, 0], lead_in_s=0.2, transition_speed=speed, start_action=ep1[0].tolist()
+    )
     teleop.connect()
     lead_in = teleop.lead_in_frames
     programme = teleop.programme
@@ -77,7 +80,7 @@ def test_playback_rate_half_interpolates_between_source_frames(
     two_episodes: tuple[Path, list[np.ndarray]], tmp_path: Path
 ) -> None:
     root, (ep0, _) = two_episodes
-    teleop = _teleop(root, tmp_path, lead_in_s=0.0, playback_rate=0.5)
+    teleop = _teleop(root, tmp_path, lead_in_s=0.0, playback_rate=0.5, start_action=ep0[0].tolist())
     teleop.connect()
     programme = teleop.programme
     assert len(programme) == 2 * len(ep0) - 1
@@ -87,7 +90,7 @@ def test_playback_rate_half_interpolates_between_source_frames(
 
 def test_loop_ramps_back_and_replays(two_episodes: tuple[Path, list[np.ndarray]], tmp_path: Path) -> None:
     root, (ep0, _) = two_episodes
-    teleop = _teleop(root, tmp_path, lead_in_s=0.1, after_end="loop")
+    teleop = _teleop(root, tmp_path, lead_in_s=0.1, after_end="loop", start_action=ep0[0].tolist())
     teleop.connect()
     n = len(teleop.programme)
     lead_in = teleop.lead_in_frames
@@ -97,19 +100,79 @@ def test_loop_ramps_back_and_replays(two_episodes: tuple[Path, list[np.ndarray]]
     assert np.abs(np.diff(played, axis=0)).max() <= teleop.config.max_step
 
 
-def test_actions_are_clamped_and_step_capped(tmp_path: Path) -> None:
+def test_every_goal_is_step_capped_the_first_one_too(tmp_path: Path) -> None:
+    """No call, the first included, moves any value more than max_step from the previous goal
+    (the first from start_action, where the arm is assumed to stand: it cannot be read)."""
     low, high = action_limits()
     jumpy = np.zeros((6, 6))
-    jumpy[2:] = [150.0, -20.0, 30.0, 0.0, 0.0, 50.0]  # shoulder_pan beyond its ±110° range, then a jump
-    jumpy[4:, 5] = 130.0  # gripper beyond 100
+    jumpy[:] = [100.0, -90.0, 80.0, 0.0, 0.0, 100.0]  # far from the default start (zeros, gripper 50)
+    jumpy[2:] = [-100.0, -20.0, 30.0, 0.0, 0.0, 0.0]  # then a jump
     make_source_dataset(tmp_path / "ds", fps=FPS, image_hw=None, actions=[jumpy])
     teleop = _teleop(tmp_path / "ds", tmp_path, lead_in_s=0.0, max_step=7.0)
     teleop.connect()
-    played = _play(teleop, 40)
-    assert np.all(played >= low - 1e-9) and np.all(played <= high + 1e-9)
-    assert np.abs(np.diff(played, axis=0)).max() <= 7.0 + 1e-9
-    np.testing.assert_allclose(played[-1], np.clip(jumpy[-1], low, high))  # it gets there, slowly
-    assert played[-1, 5] == 100.0 and played[-1, 0] == pytest.approx(high[0])
+    played = _play(teleop, 200)
+    start = np.array(teleop.config.start_action)
+    steps = np.abs(np.diff(np.vstack([start, played]), axis=0))
+    assert steps.max() <= 7.0 + 1e-9
+    # the approach ramp runs at transition_speed (smoothstep: peak 1.5x its mean), well below max_step
+    ramp = steps[: teleop.approach_frames]
+    assert ramp.max() <= 1.5 * teleop.config.transition_speed / FPS + 1e-6
+    assert np.all(played >= low) and np.all(played <= high)
+    np.testing.assert_allclose(played[-1], jumpy[-1])  # it gets there, slowly
+
+
+@pytest.mark.parametrize(
+    ("value", "joint", "message"),
+    [
+        (1e6, 0, r"shoulder_pan.pos = 1e\+06 \(limits -110"),
+        (-0.01, 5, r"gripper.pos = -0.01 \(limits 0"),
+    ],
+)
+def test_actions_beyond_the_joint_limits_are_refused(
+    tmp_path: Path, value: float, joint: int, message: str
+) -> None:
+    actions = np.zeros((5, 6), np.float32)
+    actions[3, joint] = value
+    make_source_dataset(tmp_path / "ds", fps=FPS, image_hw=None, actions=[actions])
+    teleop = _teleop(tmp_path / "ds", tmp_path)
+    prefix = r"episode 0: 1 action values are outside the joint limits, the first at frame 3: "
+    with pytest.raises(ValueError, match=prefix + message):
+        teleop.connect()
+    assert not teleop.is_connected
+
+
+def test_actions_on_the_limits_replay_without_a_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """float32 storage puts a limit a few 1e-6 beyond itself: that is no clamping worth a warning."""
+    low, high = action_limits()
+    below = np.nextafter(low.astype(np.float32), np.float32(-np.inf))
+    above = np.nextafter(high.astype(np.float32), np.float32(np.inf))
+    actions = np.vstack([below, above])
+    assert np.all(actions[0] < low) and np.all(actions[1] > high)  # beyond by rounding only
+    make_source_dataset(tmp_path / "ds", fps=FPS, image_hw=None, actions=[actions])
+    start = np.clip(actions[0], low, high).tolist()
+    teleop = _teleop(tmp_path / "ds", tmp_path, lead_in_s=0.0, start_action=start)
+    teleop.connect()
+    assert not [r for r in caplog.records if r.levelname == "WARNING" and "clamp" in r.getMessage()]
+    played = _play(teleop, 60)
+    assert np.all(played >= low) and np.all(played <= high)
+
+
+def test_dataset_units_must_be_the_teleoperators(
+    two_episodes: tuple[Path, list[np.ndarray]], tmp_path: Path
+) -> None:
+    import shutil
+
+    root = tmp_path / "ds"
+    shutil.copytree(two_episodes[0], root)
+    (root / "meta" / "handshadow").mkdir()
+    (root / "meta" / "handshadow" / "config.yaml").write_text("fps: null\noutput:\n  units: range_m100_100\n")
+    with pytest.raises(ValueError, match=r"converted with units: range_m100_100 .* replays degrees: pass "
+                       r"--teleop.use_degrees=false --robot.use_degrees=false"):
+        _teleop(root, tmp_path).connect()
+    (root / "meta" / "handshadow" / "config.yaml").write_text("output:\n  units: degrees\n")
+    _teleop(root, tmp_path).connect()  # the same units: accepted
 
 
 def test_nan_action_is_refused_at_connect(tmp_path: Path) -> None:

@@ -62,10 +62,15 @@ def _record(
     extra_env: dict[str, str],
     episode_time_s: float,
 ) -> None:
+    source = LeRobotDataset("local/handshadow_gt", root=source_root)
+    first = source.hf_dataset.with_format("numpy")[0]["action"]
     flags = [
         "--teleop.type=handshadow",
         "--teleop.repo_id=local/handshadow_gt",
         f"--teleop.root={source_root}",
+        # The arm's start pose is the source's first action: the follower's max_relative_target
+        # makes the approach (checked below), the programme starts with the lead-in hold.
+        f"--teleop.start_action=[{', '.join(repr(float(v)) for v in first)}]",
         f"--teleop.lead_in_s={LEAD_IN_S}",
         f"--teleop.max_step={CAP}",
         f"--teleop.fps={FPS}",
