@@ -9,23 +9,30 @@ Every field has a documented default; a YAML file (``--config``) overrides any s
 
 from __future__ import annotations
 
+import dataclasses
+import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import draccus
+import yaml
 
-from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig
+from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig, camera_to_base
 from lerobot_handshadow.convert.dataset.output_config import OutputConfig
 from lerobot_handshadow.convert.depth.deproject import DeprojectConfig
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
 from lerobot_handshadow.convert.observe import ObserveConfig
-from lerobot_handshadow.convert.retarget.filters import SmoothingConfig
+from lerobot_handshadow.convert.retarget.filters import SmoothingConfig, butterworth2
 from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig
 from lerobot_handshadow.convert.retarget.gripper import GripperConfig
 from lerobot_handshadow.convert.retarget.hand_pose import HandPoseConfig
 from lerobot_handshadow.convert.retarget.joint_smoothing import JointSmoothingConfig
 from lerobot_handshadow.robot.ik import IKConfig
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -65,21 +72,84 @@ class ConvertConfig:
     joint_smoothing: JointSmoothingConfig = field(default_factory=JointSmoothingConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
 
+    def __post_init__(self) -> None:
+        _reject_nan(self, "")
+        if self.fps is not None and not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"fps must be a positive rate or null (the colour stream's), got {self.fps}")
+        try:
+            camera_to_base(self.camera)  # a bad pose fails now, not after pass 1
+        except (ValueError, OSError) as err:
+            raise ValueError(f"camera: {err}") from None
+
+    def check_rate(self, fps: float) -> None:
+        """Fail (before any work) if a setting cannot work at output rate ``fps``: the zero-lag
+        smoothing cutoffs must lie below the Nyquist frequency ``fps / 2``."""
+        for key, smoothing in (("landmark_smoothing", self.landmark_smoothing),
+                               ("joint_smoothing", self.joint_smoothing)):
+            if smoothing.method == "zero_lag":
+                try:
+                    butterworth2(smoothing.cutoff_hz, fps)
+                except ValueError as err:
+                    raise ValueError(
+                        f"{key}.cutoff_hz at {fps:g} fps: {err}; lower it or raise --fps"
+                    ) from None
+
+
+def _reject_nan(config: Any, prefix: str) -> None:
+    """No setting of ``config`` (a dataclass, searched through nested ones and tuples) is NaN."""
+    for item in dataclasses.fields(config):
+        value, key = getattr(config, item.name), f"{prefix}{item.name}"
+        if dataclasses.is_dataclass(value):
+            _reject_nan(value, f"{key}.")
+            continue
+        values = value if isinstance(value, (tuple, list)) else (value,)
+        flat = [v for row in values for v in (row if isinstance(row, (tuple, list)) else (row,))]
+        if any(isinstance(v, float) and math.isnan(v) for v in flat):
+            raise ValueError(f"{key} is NaN ({value}): give a number")
+
 
 def load_config(path: str | Path | None) -> ConvertConfig:
-    """Defaults, overridden by the YAML file at ``path`` when given."""
+    """Defaults, overridden by the YAML file at ``path`` when given. Every error names the file,
+    the key and what is wrong (a YAML error its line and column)."""
     if path is None:
         return ConvertConfig()
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"config file {path} does not exist")
-    with path.open() as stream:
-        try:
-            return draccus.load(ConvertConfig, stream)
-        except draccus.utils.ParsingError as err:
-            if isinstance(err.__cause__, ValueError):  # a field's own check: its message says what to do
-                raise ValueError(f"{path}: {err.__cause__}") from None
-            raise
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(err, "problem", None) or err
+        raise ValueError(f"{path}: not valid YAML{where}: {problem}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: cannot be read ({err})") from None
+    if data is None:
+        logger.warning("%s holds no settings: using the defaults", path)
+        return ConvertConfig()
+    if not isinstance(data, dict):
+        raise ValueError(
+            f"{path}: a configuration is a mapping of sections to settings (e.g. 'ik: {{z_min_m: 0.03}}'), "
+            f"this file holds a {type(data).__name__}"
+        )
+    camera = data.get("camera")
+    if isinstance(camera, dict) and camera.get("preset") is not None and (
+        camera.get("matrix") is not None or camera.get("position_m") is not None
+        or camera.get("look_at_m") is not None
+    ):
+        raise ValueError(
+            f"{path}: camera gives both a preset ({camera['preset']!r}) and a pose (matrix or "
+            "position_m + look_at_m): keep one (set 'preset: null' to use the pose)"
+        )
+    try:
+        return draccus.decode(ConvertConfig, data)
+    except draccus.utils.ParsingError as err:
+        if isinstance(err.__cause__, ValueError):  # a field's own check: its message says what to do
+            raise ValueError(f"{path}: {err.__cause__}") from None
+        raise ValueError(f"{path}: {err}") from None
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
 
 
 def dump_config(config: ConvertConfig) -> str:

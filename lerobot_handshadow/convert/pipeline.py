@@ -169,6 +169,13 @@ def convert_recordings(
         fps = config.fps or recordings[0].color_fps
         if round(fps) != fps:
             raise ValueError(f"LeRobot datasets need an integer fps, got {fps}; pass --fps")
+        slowest = min(recordings, key=lambda r: r.color_fps)
+        if fps > slowest.color_fps * (1 + 1e-6):
+            raise ValueError(
+                f"--fps {fps:g} is above the colour stream's {slowest.color_fps:g} fps of {slowest.path}: "
+                "every extra frame would be a duplicate; give at most that rate"
+            )
+        config.check_rate(fps)
         sizes = {(r.color_intrinsics.width, r.color_intrinsics.height) for r in recordings}
         if len(sizes) != 1:
             raise ValueError(

@@ -46,6 +46,10 @@ class CameraPoseConfig:
     matrix: tuple[tuple[float, ...], ...] | None = None
     """4×4 ``T_base_cam`` (row-major), or 3×4 ``[R | t]``."""
 
+    def __post_init__(self) -> None:
+        if self.matrix is not None or self.position_m is not None or self.look_at_m is not None:
+            object.__setattr__(self, "preset", None)  # a pose is given: the (default) preset is not used
+
 
 def look_at_transform(position_m: np.ndarray, look_at_m: np.ndarray, up: np.ndarray) -> RigidTransform:
     """Camera → base transform of a camera at ``position_m`` looking at ``look_at_m`` with ``up``

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -58,6 +59,11 @@ class OutputConfig:
     encoder."""
 
     def __post_init__(self) -> None:
+        if not re.fullmatch(r"[A-Za-z0-9_]+", self.camera_key):
+            raise ValueError(
+                f"output.camera_key {self.camera_key!r} must be a non-empty name of letters, digits and '_' "
+                "(it becomes observation.images.<camera_key>)"
+            )
         if self.vcodec not in VIDEO_CODECS:
             raise ValueError(
                 f"output.vcodec {self.vcodec!r} is not supported: use one of {', '.join(VIDEO_CODECS)}"

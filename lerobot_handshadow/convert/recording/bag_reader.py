@@ -375,6 +375,12 @@ class RealSenseRecording:
                 if tf is None:
                     continue
                 q, t = tf.rotation, tf.translation
+                values = (q.x, q.y, q.z, q.w, t.x, t.y, t.z)
+                if not all(math.isfinite(v) for v in values):
+                    raise self._error(
+                        f"{topic} holds a non-finite extrinsic transform (rotation {values[:4]}, translation "
+                        f"{values[4:]}); the recording's calibration is broken, record it again"
+                    )
                 try:
                     R = _rotation_from_quaternion(q.x, q.y, q.z, q.w)
                 except ValueError:

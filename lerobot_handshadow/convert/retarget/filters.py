@@ -285,6 +285,14 @@ class SmoothingConfig:
         methods = ("zero_lag", "ema", "one_euro", "none")
         if self.method not in methods:
             raise ValueError(f"SmoothingConfig.method must be one of {methods}, got {self.method!r}")
+        positive = {"cutoff_hz": self.cutoff_hz, "one_euro_min_cutoff_hz": self.one_euro_min_cutoff_hz,
+                    "one_euro_d_cutoff_hz": self.one_euro_d_cutoff_hz}
+        bad = {key: value for key, value in positive.items() if not value > 0}
+        if bad or not 0 < self.ema_alpha <= 1 or not self.one_euro_beta >= 0:
+            raise ValueError(
+                f"SmoothingConfig: cutoffs must be > 0 (got {bad or 'ok'}), ema_alpha in (0, 1] (got "
+                f"{self.ema_alpha}) and one_euro_beta >= 0 (got {self.one_euro_beta})"
+            )
 
 
 def smooth(x: np.ndarray, valid: np.ndarray, t_s: np.ndarray, config: SmoothingConfig) -> np.ndarray:

@@ -42,7 +42,12 @@ class JointSmoothingConfig:
             raise ValueError(
                 f"JointSmoothingConfig.method must be 'zero_lag', 'ema' or 'none', got {self.method!r}"
             )
-        if len(self.max_velocity_rad_s) != len(MOTORS) or min(self.max_velocity_rad_s) <= 0.0:
+        if not self.cutoff_hz > 0 or not 0 < self.ema_alpha <= 1:
+            raise ValueError(
+                f"JointSmoothingConfig: cutoff_hz must be > 0 (got {self.cutoff_hz}) and ema_alpha in "
+                f"(0, 1] (got {self.ema_alpha})"
+            )
+        if len(self.max_velocity_rad_s) != len(MOTORS) or not min(self.max_velocity_rad_s) > 0.0:
             raise ValueError(
                 f"JointSmoothingConfig.max_velocity_rad_s needs {len(MOTORS)} positive values "
                 f"({', '.join(MOTORS)}), got {self.max_velocity_rad_s}"
