@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import draccus
 import pytest
 
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config, load_config
@@ -35,7 +34,7 @@ def test_paper_yaml_overrides_only_what_it_names() -> None:
 def test_bad_config_is_a_clear_error(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("joint_smoothing:\n  methd: ema\n")
-    with pytest.raises(draccus.utils.DecodingError, match="methd"):
+    with pytest.raises(ValueError, match=r"bad\.yaml: .*methd"):
         load_config(bad)
     with pytest.raises(FileNotFoundError, match=r"missing\.yaml"):
         load_config(tmp_path / "missing.yaml")
