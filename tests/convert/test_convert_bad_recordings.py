@@ -8,11 +8,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bag_helpers import BASELINE, SMALL_COLOR, SMALL_DEPTH, copy_bag, corrupt_record, write_recording
+from bag_helpers import (
+    BASELINE,
+    SMALL_COLOR,
+    SMALL_DEPTH,
+    color_frame,
+    copy_bag,
+    corrupt_record,
+    depth_frame,
+    write_recording,
+)
 from rosbags.rosbag1 import Writer
 
 from lerobot_handshadow.convert.__main__ import main
 from lerobot_handshadow.convert.recording.bag_writer import RealSenseBagWriter
+from lerobot_handshadow.types import RigidTransform
 
 
 def _good(tmp: Path) -> Path:
@@ -52,6 +62,15 @@ def _zero_frames(tmp: Path) -> Path:
     return tmp / "zero.bag"
 
 
+def _nan_extrinsics(tmp: Path) -> Path:
+    broken = RigidTransform(np.eye(3), np.array([np.nan, 0.0, 0.0]))
+    with RealSenseBagWriter(tmp / "nan_tf.bag", SMALL_COLOR, SMALL_DEPTH, broken, 0.001) as writer:
+        for i in range(5):
+            writer.add_color(i / 30, color_frame(i))
+            writer.add_depth(i / 30, depth_frame(i))
+    return tmp / "nan_tf.bag"
+
+
 CASES = {
     "empty": (_empty, "empty"),
     "truncated": (_truncated, "truncated or corrupt"),
@@ -61,6 +80,7 @@ CASES = {
     "no depth": (_without("/Depth_0/", "colour_only.bag"), "no depth stream"),
     "no intrinsics": (_without("Color_0/info/camera_info", "no_info.bag"), "no intrinsics"),
     "zero frames": (_zero_frames, "has no frames"),
+    "NaN extrinsics": (_nan_extrinsics, "holds a non-finite extrinsic transform"),
 }
 
 

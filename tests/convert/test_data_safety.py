@@ -11,6 +11,7 @@ with MediaPipe where the start-up is what is interrupted.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import signal
@@ -19,6 +20,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +88,9 @@ class Run:
     def __init__(self, args: list[str], env: dict[str, str] | None = None) -> None:
         self.proc = _cli(args, env)
         self.children: set[int] = set()
+        self.stderr: list[str] = []
+        self._reader = threading.Thread(target=lambda: self.stderr.extend(self.proc.stderr), daemon=True)
+        self._reader.start()
 
     def wait_for(self, condition: Callable[[], bool], timeout_s: float = 240.0) -> bool:
         """Poll ``condition`` (recording descendants) until true; False if the run ended first."""
@@ -101,7 +106,9 @@ class Run:
 
     def finish(self, timeout_s: float = 300.0) -> tuple[int, str]:
         self.children |= _descendants(self.proc.pid)
-        _, stderr = self.proc.communicate(timeout=timeout_s)
+        self.proc.wait(timeout=timeout_s)
+        self._reader.join(timeout=10)
+        stderr = "".join(self.stderr)
         deadline = time.monotonic() + ORPHAN_GRACE_S
         while _alive(self.children) and time.monotonic() < deadline:
             time.sleep(0.05)
@@ -183,6 +190,7 @@ def _tasks(root: Path) -> tuple[list[str], str]:
     return tasks, task
 
 
+@pytest.mark.slow
 def test_concurrent_conversions_to_one_root(converted_dataset, tmp_path: Path) -> None:
     """Two runs started together: without --overwrite exactly one succeeds and the other says the
     dataset appeared meanwhile; with --overwrite both succeed and the root holds one complete
@@ -240,22 +248,27 @@ POINTS: dict[str, Callable[[Run, Path], bool]] = {
     "start-up": lambda run, root: bool(run.children),
     # this run's work folder exists: the recording is open, MediaPipe starting
     "work folder": lambda run, root: bool(_partials(root)),
-    # the video of the first episode is being encoded while pass 1 detects
-    "pass 1": lambda run, root: any((p / "videos" / "episode_000000").exists() for p in _partials(root)),
+    # MediaPipe's models are being loaded, or it detects (an interruption here once crashed it)
+    "MediaPipe": lambda run, root: any("XNNPACK delegate" in line for line in run.stderr),
+    # LeRobot has created the dataset in the work folder
+    "LeRobot writing": lambda run, root: any((p / "dataset" / "meta" / "info.json").exists()
+                                             for p in _partials(root)),
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
 def test_stop_signals_at_any_point_leave_the_earlier_dataset_and_nothing_else(
     converted_dataset, earlier: tuple[Path, str], signum: signal.Signals
 ) -> None:
-    """MediaPipe runs (no --landmarks): its start-up is one of the points interrupted. Runs go
-    one point after the other, each over the same earlier dataset with --overwrite."""
+    """MediaPipe runs (no --landmarks): its start-up is one of the points interrupted (it finds no
+    hand in this rendering, so an uninterrupted run would fail after pass 1). Runs go one point after
+    the other, each over the same earlier dataset with --overwrite. ≈ 35 s per signal here."""
     root, info = earlier
     for point, reached in POINTS.items():
         run = Run(["--bag", str(converted_dataset.bag), "--repo-id", "t/x", "--root", str(root),
                    "--overwrite"])
-        assert run.wait_for(lambda: reached(run, root)), f"{point}: the run ended before it ({run.finish()})"
+        assert run.wait_for(partial(reached, run, root)), f"{point}: the run ended before it ({run.finish()})"
         run.proc.send_signal(signum)
         code, stderr = run.finish()
         assert code == 128 + signum, f"{point}: exit {code}\n{stderr[-3000:]}"
@@ -312,7 +325,7 @@ def test_a_signal_during_the_final_move_is_held_until_it_is_done(
 ) -> None:
     """SIGINT while the new dataset is being swapped in: the swap completes, the old one is
     removed, and the message says the new dataset is in place."""
-    root, info = earlier
+    root, _ = earlier
     original = dataset_root._rename
 
     def interrupted_rename(*args, **kwargs) -> None:
@@ -325,8 +338,8 @@ def test_a_signal_during_the_final_move_is_held_until_it_is_done(
             "--repo-id", "t/x", "--root", str(root), "--overwrite", "--task", "the new one", "--no-progress"]
     assert main(args) == 130
     assert f"interrupted (SIGINT) after the dataset was complete: it is in place at {root}" in caplog.text
-    assert (root / "meta" / "info.json").read_text() != info and _hidden(root.parent) == []
-    assert _tasks(root) == (["the new one"], "the new one")
+    assert _hidden(root.parent) == []
+    assert _tasks(root) == (["the new one"], "the new one")  # the new dataset, complete
 
 
 def test_an_interrupted_pass_1_stops_its_detection_threads_before_it_returns(
@@ -356,12 +369,12 @@ def test_an_interrupted_pass_1_stops_its_detection_threads_before_it_returns(
         raise KeyboardInterrupt
 
     config = ConvertConfig()
-    for workers in (1, 2):
-        config.observe.detect_workers = workers
+    for workers in (1, 2):  # prefetch thread, chunked detection threads
+        observe = dataclasses.replace(config.observe, detect_workers=workers, chunk_frames=20)
         detectors = [SlowDetector(converted_dataset.landmarks) for _ in range(workers)]
         with open_recording(converted_dataset.bag) as recording, pytest.raises(KeyboardInterrupt):
             observe_hand(recording, detectors, HandSelector(config.selection), config.deproject, 15.0, False,
-                         config.observe, ctrl_c)
+                         observe, ctrl_c)
         assert not running, f"{workers} detector(s): a detection was still running after the interrupt"
 
 

@@ -2,7 +2,7 @@
 
 The writer process (:mod:`episode_writer`) imports LeRobot (with torch, 5–7 s of CPU), the converter's
 longest fixed cost; on a short recording it is the last thing to finish. This module needs only the
-standard library, so that the command line can start the process first thing (:func:`warm_writer`)
+standard library (and :mod:`~lerobot_handshadow.convert.errors`), so that the command line can start the process first thing (:func:`warm_writer`)
 and the import overlaps the parent's own imports, MediaPipe's start and pass 1. The process gets its
 dataset (``DatasetSpec``) later, from the :class:`~episode_writer.EpisodeWriter` that takes it.
 """
@@ -18,6 +18,8 @@ import signal
 import sys
 from collections.abc import Iterator
 from multiprocessing.connection import Connection
+
+from lerobot_handshadow.convert.errors import held_interrupts
 
 
 class WriterProcess:
@@ -37,7 +39,8 @@ class WriterProcess:
             name="handshadow-writer",
             daemon=True,
         )
-        self.process.start()
+        with held_interrupts():  # a start cut short leaves a child that cannot read what it was sent
+            self.process.start()
         child_conn.close()
 
     def stop(self) -> None:
