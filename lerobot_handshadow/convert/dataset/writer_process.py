@@ -2,8 +2,9 @@
 
 The writer process (:mod:`episode_writer`) imports LeRobot (with torch, 5–7 s of CPU), the converter's
 longest fixed cost; on a short recording it is the last thing to finish. This module needs only the
-standard library (and :mod:`~lerobot_handshadow.convert.errors`), so that the command line can start the process first thing (:func:`warm_writer`)
-and the import overlaps the parent's own imports, MediaPipe's start and pass 1. The process gets its
+standard library (and :mod:`~lerobot_handshadow.convert.errors`), so that the command line can start
+the process first thing (:func:`warm_writer`) and the import overlaps the parent's own imports,
+MediaPipe's start and pass 1. The process gets its
 dataset (``DatasetSpec``) later, from the :class:`~episode_writer.EpisodeWriter` that takes it.
 """
 
