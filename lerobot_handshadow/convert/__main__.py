@@ -60,14 +60,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="convert the built-in sample recording (generated deterministically) instead",
     )
     out = parser.add_argument_group("output")
-    out.add_argument("--repo-id", required=True, help="dataset id, e.g. user/pick_cube")
+    out.add_argument("--repo-id", required=True, help="dataset id namespace/name, e.g. user/pick_cube")
     out.add_argument(
         "--root", type=Path, default=None, help="dataset folder (default: $HF_LEROBOT_HOME/<repo-id>)"
     )
     out.add_argument(
         "--overwrite",
         action="store_true",
-        help="replace an existing dataset at --root once the new one is complete",
+        help="replace the LeRobot dataset at --root (one holding none of the inputs) in one step once the "
+        "new one is complete; anything else there is never replaced",
     )
     out.add_argument("--push-to-hub", action="store_true", help="upload with LeRobot's push_to_hub when done")
     opts = parser.add_argument_group("conversion")
