@@ -188,9 +188,13 @@ def convert_recordings(
                 repo_id, staging, work.scratch, int(fps), height, width, config.output, config.task,
                 config.urdf,
             )
-            writer = EpisodeWriter(spec, progress)  # first: its imports take seconds, on the other core
+            writer: EpisodeWriter | None = None
             trajectories: list[Trajectory] = []
             try:
+                # First: its imports take seconds, on the other core. Held: a writer given its
+                # dataset is one this run closes.
+                with held_interrupts():
+                    writer = EpisodeWriter(spec, progress)
                 chain = load_chain(config.urdf or BUILTIN_URDF)
                 for recording in recordings:
                     trajectories.append(
@@ -203,7 +207,8 @@ def convert_recordings(
                 writer.wait_created()
                 _write_metadata(staging, recordings, trajectories, reports, config, fps)  # while it encodes
             except BaseException:
-                writer.close(failed=True)
+                if writer is not None:
+                    writer.close(failed=True)
                 raise
             writer.close()
     finally:

@@ -201,10 +201,13 @@ def atomic_dataset_root(root: Path, overwrite: bool, inputs: Sequence[Path] = ()
     created = [folder for folder in (root.parent, *root.parent.parents) if not folder.exists()]
     root.parent.mkdir(parents=True, exist_ok=True)
     path = root.parent / f"{_partial_prefix(root)}{uuid.uuid4().hex[:8]}"
-    path.mkdir()
     fd = None
+    made = False
     try:
-        fd = _lock(path, blocking=True)
+        with held_interrupts():  # made, locked and known to be ours, or not made at all
+            path.mkdir()
+            made = True
+            fd = _lock(path, blocking=True)
         (path / "owner").write_text(f"pid {os.getpid()}\nstarted {time.time():.3f}\n")
         work = WorkFolder(path, path / "dataset", path / "videos")
         work.scratch.mkdir()
@@ -219,7 +222,7 @@ def atomic_dataset_root(root: Path, overwrite: bool, inputs: Sequence[Path] = ()
             err.written = root
             raise
     except BaseException as err:
-        if not (isinstance(err, Interrupted) and err.written):
+        if made and not (isinstance(err, Interrupted) and err.written):
             shutil.rmtree(path, ignore_errors=True)
             for folder in created:  # the parent folders this call made, innermost first, if still empty
                 with contextlib.suppress(OSError):
@@ -228,7 +231,7 @@ def atomic_dataset_root(root: Path, overwrite: bool, inputs: Sequence[Path] = ()
     finally:
         if fd is not None:
             os.close(fd)
-        if path.exists():
+        if made and path.exists():
             logger.warning("could not remove %s; the next conversion to %s removes it", path, root)
 
 
