@@ -45,6 +45,7 @@ class EpisodeWriter:
         self._error: str | None = None
         self._created = False
         self._closed = False
+        self._close_sent = False
         self._send("spec", spec)
 
     def stream(
@@ -101,9 +102,10 @@ class EpisodeWriter:
         episode, finalise only to stop LeRobot's threads, and raise nothing of the writer's own."""
         if self._closed:
             return
-        self._closed = True
         try:
-            self._send("close", failed)
+            if not self._close_sent:  # a close cut short by a stop signal waits again when called again
+                self._close_sent = True
+                self._send("close", failed)
             while self._process.is_alive() or self._conn.poll(0):
                 if self._conn.poll(0.5) and self._receive() == "closed":
                     break
@@ -115,6 +117,7 @@ class EpisodeWriter:
                 self._process.kill()
                 self._process.join()
             self._conn.close()
+            self._closed = True
         if not failed:
             if self._error is None and self._process.exitcode != 0:
                 self._error = f"the writer process exited with code {self._process.exitcode}"
