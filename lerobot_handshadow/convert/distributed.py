@@ -37,7 +37,12 @@ from tqdm import tqdm
 
 from lerobot_handshadow.convert import quality
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config
-from lerobot_handshadow.convert.dataset.dataset_writer import OutputError, atomic_dataset_root, check_root
+from lerobot_handshadow.convert.dataset.dataset_root import (
+    OutputError,
+    atomic_dataset_root,
+    check_root,
+    validate_repo_id,
+)
 from lerobot_handshadow.convert.errors import ConversionError, NoEpisodeError
 from lerobot_handshadow.convert.pipeline import HANDSHADOW_META, ConversionResult, OnError, convert_recordings
 
@@ -122,8 +127,8 @@ def load_result(work: Path, rank: int) -> ShardResult | None:
 def prepare_work_folder(work: Path, job: ShardJob) -> None:
     """Create ``work`` with ``job``'s manifest, or keep an earlier run's for the same job (resume).
 
-    An earlier run's folder for other recordings or settings is replaced: only its manifest tells
-    it is ours, and nothing else is ever removed.
+    An earlier run's shards for other recordings or settings are removed: only its manifest tells
+    the folder is ours, and nothing else is ever removed.
     """
     manifest = work / MANIFEST
     if manifest.is_file():
@@ -132,10 +137,11 @@ def prepare_work_folder(work: Path, job: ShardJob) -> None:
             logger.info("resuming %s: %d of %d shards already converted", work, done, job.shards)
             return
         logger.warning("%s: an interrupted conversion of other recordings or settings; starting over", work)
-        shutil.rmtree(work)
-    elif work.exists():
+        shutil.rmtree(work / SHARDS, ignore_errors=True)
+        manifest.unlink()
+    elif work.exists() and any(work.iterdir()):
         raise OutputError(f"{work} exists but is not a conversion's work folder (no {MANIFEST}); remove it")
-    (work / SHARDS).mkdir(parents=True)
+    (work / SHARDS).mkdir(parents=True, exist_ok=True)
     tmp = manifest.with_suffix(".tmp")
     tmp.write_text(json.dumps(asdict(job), indent=2))
     tmp.rename(manifest)
@@ -152,9 +158,8 @@ def run_shard(work: Path, rank: int) -> ShardResult:
     job = ShardJob(**json.loads((work / MANIFEST).read_text()))
     bags = job.recordings_of(rank)
     out = _shard_root(work, rank)
-    for stale in out.parent.glob(f".{out.name}.*"):  # a killed earlier attempt of this shard
-        shutil.rmtree(stale, ignore_errors=True)
-    shutil.rmtree(out, ignore_errors=True)  # converted but not recorded: convert again
+    # A killed earlier attempt's partial folder is removed by the conversion itself; a dataset it
+    # finished but did not record is converted again (overwrite: replaced only once complete).
     result = ShardResult(rank, bags, 0, 0, [])
     if bags:
         try:
@@ -163,6 +168,7 @@ def run_shard(work: Path, rank: int) -> ShardResult:
                 f"{job.repo_id}_shard_{rank:05d}",
                 out,
                 load_config_text(job.config_yaml),
+                overwrite=out.exists(),
                 progress=False,
                 on_error=job.on_error,
             )
@@ -276,7 +282,8 @@ def convert_distributed(
     shards = min(shards or workers, len(bags))
     if shards < 1:
         raise ValueError(f"--shards must be >= 1, got {shards}")
-    check_root(root, overwrite)
+    validate_repo_id(repo_id)
+    root = check_root(root, overwrite, bags)
     logs = logs or default_logs_folder(root)
     if executor == "local" and workers > 1:  # the tasks share this machine's cores
         cores = os.cpu_count() or 1
@@ -288,7 +295,41 @@ def convert_distributed(
             config.observe = replace(config.observe, detect_workers=detect_workers)
     work = work_folder(root)
     job = ShardJob([str(b) for b in bags], repo_id, dump_config(config), on_error, shards)
-    prepare_work_folder(work, job)
+    with _locked(work):
+        prepare_work_folder(work, job)
+        return _run(work, root, job, workers, overwrite, progress, logs, executor, slurm, verbose)
+
+
+@contextlib.contextmanager
+def _locked(work: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``work`` (created if needed): one conversion per work folder."""
+    import fcntl
+
+    work.mkdir(parents=True, exist_ok=True)
+    fd = os.open(work, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputError(f"another conversion is using {work}; wait for it to end") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def _run(
+    work: Path,
+    root: Path,
+    job: ShardJob,
+    workers: int,
+    overwrite: bool,
+    progress: bool,
+    logs: Path,
+    executor: str,
+    slurm: SlurmOptions | None,
+    verbose: bool,
+) -> ConversionResult | None:
+    """Run (local) or submit (Slurm) the shard tasks and the aggregation of ``job``."""
     with _quiet_third_party(verbose, logs):
         if executor == "slurm":
             with _stderr_to(None if verbose else logs / "main.log"):
@@ -420,7 +461,8 @@ def aggregate_shards(work: Path, root: Path, overwrite: bool, log: Path | None =
     quiet = contextlib.ExitStack()
     quiet.enter_context(_stderr_to(log))
     quiet.enter_context(_logger_level("lerobot", logging.WARNING))
-    with atomic_dataset_root(root, overwrite) as staging, quiet:
+    with atomic_dataset_root(root, overwrite, [Path(b) for b in job.bags]) as folder, quiet:
+        staging = folder.dataset
         aggregate_datasets(
             [f"{job.repo_id}_shard_{r.rank:05d}" for r in with_episodes],
             job.repo_id,

@@ -10,7 +10,7 @@ saves the episode with them while pass 1 of the next recording starts.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -22,15 +22,16 @@ from lerobot_handshadow.convert import quality
 from lerobot_handshadow.convert.actions import retarget
 from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config
-from lerobot_handshadow.convert.dataset.dataset_writer import (
-    HANDSHADOW_META,
-    atomic_dataset_root,
-    check_root,
-    scratch_folder,
-)
+from lerobot_handshadow.convert.dataset.dataset_root import atomic_dataset_root, check_root, validate_repo_id
+from lerobot_handshadow.convert.dataset.dataset_writer import HANDSHADOW_META
 from lerobot_handshadow.convert.dataset.episode_writer import EpisodeWriter
 from lerobot_handshadow.convert.dataset.spec import DatasetSpec
-from lerobot_handshadow.convert.errors import ConversionError, DatasetWriteError, NoEpisodeError
+from lerobot_handshadow.convert.errors import (
+    ConversionError,
+    DatasetWriteError,
+    NoEpisodeError,
+    held_interrupts,
+)
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
@@ -71,19 +72,21 @@ def retarget_recording(
     ``on_frame(index, hand_accepted)`` is called after pass 1 has processed each timeline frame.
     """
     observe = config.observe
-    if detector is not None:
-        detectors = [detector]
-    else:
-        detectors = [MediaPipeHandDetector(config.detector) for _ in range(observe.detect_workers)]
+    detectors: list[HandDetector] = [] if detector is None else [detector]
     try:
+        if detector is None:
+            with held_interrupts():  # a stop signal inside MediaPipe's start can crash it: after
+                for _ in range(observe.detect_workers):
+                    detectors.append(MediaPipeHandDetector(config.detector))
         obs = observe_hand(
             recording, detectors, HandSelector(config.selection), config.deproject, fps, progress, observe,
             on_frame,
         )
     finally:
         if detector is None:
-            for own in detectors:
-                own.close()
+            with held_interrupts():
+                for own in detectors:
+                    own.close()
     if not obs.detected.any():
         raise ConversionError(f"{recording.path}: no hand was detected in any of its {len(obs.t_s)} frames")
     traj = retarget(obs, config, chain, camera_to_base(config.camera), fps)
@@ -161,36 +164,54 @@ def convert_recordings(
     detector: HandDetector | None = None,
     progress: bool = True,
     on_error: OnError = "fail",
+    inputs: Sequence[Path] = (),
 ) -> ConversionResult:
     """Convert ``bags`` (one episode each) into a LeRobotDataset at ``root``.
 
     Nothing is left at ``root`` unless every recording converts (``on_error="fail"``) or at least
     one does (``"skip"``: a recording that cannot be read or gives no episode is left out, with its
-    error in the report); an existing dataset there is replaced only with ``overwrite`` and only
-    once the new one is complete.
+    error in the report). An existing dataset there is replaced only with ``overwrite``, only if it
+    is a LeRobot dataset holding none of the inputs (``bags`` and the other input files ``inputs``,
+    e.g. landmarks), and only once the new one is complete
+    (:mod:`~lerobot_handshadow.convert.dataset.dataset_root`).
     """
     if not bags:
         raise ValueError("no recordings given")
-    check_root(root, overwrite)  # fail before any work
+    validate_repo_id(repo_id)
+    inputs = [*bags, *inputs]
+    root = check_root(root, overwrite, inputs)  # fail before any work
     skipped: list[quality.SkippedRecording] = []
     recordings = _open_all(bags, on_error, skipped)  # validates every bag before any work
     try:
         fps = config.fps or recordings[0].color_fps
         if round(fps) != fps:
             raise ValueError(f"LeRobot datasets need an integer fps, got {fps}; pass --fps")
+        slowest = min(recordings, key=lambda r: r.color_fps)
+        if fps > slowest.color_fps * (1 + 1e-6):
+            raise ValueError(
+                f"--fps {fps:g} is above the colour stream's {slowest.color_fps:g} fps of {slowest.path}: "
+                "every extra frame would be a duplicate; give at most that rate"
+            )
+        config.check_rate(fps)
         sizes = {(r.color_intrinsics.width, r.color_intrinsics.height) for r in recordings}
         if len(sizes) != 1:
             raise ValueError(
                 f"all recordings of one dataset need the same colour resolution, got {sorted(sizes)}"
             )
         width, height = sizes.pop()
-        with atomic_dataset_root(root, overwrite) as staging, scratch_folder(staging) as scratch:
+        with atomic_dataset_root(root, overwrite, inputs) as work:
+            staging = work.dataset
             spec = DatasetSpec(
-                repo_id, staging, scratch, int(fps), height, width, config.output, config.task, config.urdf
+                repo_id, staging, work.scratch, int(fps), height, width, config.output, config.task,
+                config.urdf,
             )
-            writer = EpisodeWriter(spec, progress)  # first: its imports take seconds, on the other core
+            writer: EpisodeWriter | None = None
             trajectories: list[Trajectory] = []
             try:
+                # First: its imports take seconds, on the other core. Held: a writer given its
+                # dataset is one this run closes.
+                with held_interrupts():
+                    writer = EpisodeWriter(spec, progress)
                 chain = load_chain(config.urdf or BUILTIN_URDF)
                 converted: list[RealSenseRecording] = []
                 for recording in recordings:
@@ -210,7 +231,8 @@ def convert_recordings(
                 writer.wait_created()  # then our files go in while it encodes
                 _write_metadata(staging, converted, trajectories, reports, config, fps, skipped)
             except BaseException:
-                writer.close(failed=True)
+                if writer is not None:
+                    writer.close(failed=True)
                 raise
             writer.close()
     finally:

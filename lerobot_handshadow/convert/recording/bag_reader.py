@@ -50,6 +50,7 @@ from lerobot_handshadow.convert.recording.bag_chunks import (
     BagMessage,
     IndexedMessageReader,
     MessageReaderConfig,
+    RecordingChangedError,
 )
 from lerobot_handshadow.convert.recording.ros1_messages import layout_for
 from lerobot_handshadow.convert.recording.timeline import ConstantRateTimeline, TimelineReport
@@ -374,6 +375,12 @@ class RealSenseRecording:
                 if tf is None:
                     continue
                 q, t = tf.rotation, tf.translation
+                values = (q.x, q.y, q.z, q.w, t.x, t.y, t.z)
+                if not all(math.isfinite(v) for v in values):
+                    raise self._error(
+                        f"{topic} holds a non-finite extrinsic transform (rotation {values[:4]}, translation "
+                        f"{values[4:]}); the recording's calibration is broken, record it again"
+                    )
                 try:
                     R = _rotation_from_quaternion(q.x, q.y, q.z, q.w)
                 except ValueError:
@@ -441,6 +448,11 @@ class RealSenseRecording:
     def _messages(self, conn: Connection) -> Iterator[BagMessage]:
         try:
             yield from self._payloads.messages(conn)
+        except RecordingChangedError:
+            raise self._error(
+                "the file changed while it was being read (truncated, or opened for writing by another "
+                "process); convert it once nothing writes to it any more, or convert a copy"
+            ) from None
         except ReaderError as err:
             raise self._corrupt(conn, err) from None
 
