@@ -123,9 +123,20 @@ def play_back(path: Path) -> SdkPlayback:
     )
 
 
-def sdk_aligned_depth(path: Path) -> list[tuple[float, float, np.ndarray]]:
-    """(colour timestamp ms, depth timestamp ms, depth aligned by ``rs.align(rs.stream.color)`` in
-    raw codes) for every frameset the SDK's pipeline delivers from ``path``."""
+@dataclass
+class SdkAligned:
+    """One frameset of the SDK's pipeline: timestamps (ms), the raw depth frame it paired with
+    the colour frame, and that depth aligned to colour by ``rs.align(rs.stream.color)`` (raw codes,
+    the depth camera's z)."""
+
+    t_color_ms: float
+    t_depth_ms: float
+    depth_raw: np.ndarray
+    aligned_raw: np.ndarray
+
+
+def sdk_aligned_depth(path: Path) -> list[SdkAligned]:
+    """Every colour + depth frameset the SDK's pipeline delivers from ``path``, aligned by the SDK."""
     config = rs.config()
     config.enable_device_from_file(str(path), repeat_playback=False)
     pipeline = rs.pipeline()
@@ -141,9 +152,15 @@ def sdk_aligned_depth(path: Path) -> list[tuple[float, float, np.ndarray]]:
             color, depth = frames.get_color_frame(), frames.get_depth_frame()
             if not color or not depth:
                 continue
+            raw = np.asanyarray(depth.get_data()).copy()
             aligned = align.process(frames).get_depth_frame()
             out.append(
-                (color.get_timestamp(), depth.get_timestamp(), np.asanyarray(aligned.get_data()).copy())
+                SdkAligned(
+                    color.get_timestamp(),
+                    depth.get_timestamp(),
+                    raw,
+                    np.asanyarray(aligned.get_data()).copy(),
+                )
             )
     finally:
         pipeline.stop()
