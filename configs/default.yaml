@@ -14,6 +14,8 @@
 #   gripper           lerobot_handshadow/convert/retarget/gripper.py
 #   joint_smoothing   lerobot_handshadow/convert/retarget/joint_smoothing.py
 #   output            lerobot_handshadow/convert/config.py (dataset contents, units)
+# Every default works at every RealSense frame rate (6, 15, 30, 60, 90 fps): a zero_lag cutoff_hz
+# at or above 0.8 × fps/2 is lowered to that limit, with one logged note (2.4 Hz at 6 fps).
 camera:
   look_at_m: null
   matrix: null

@@ -10,6 +10,7 @@ saves the episode with them while pass 1 of the next recording starts.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,7 @@ from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDet
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
 from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, open_recording
+from lerobot_handshadow.convert.recording.timeline import rate_disagrees
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
 from lerobot_handshadow.robot.so101 import BUILTIN_URDF
@@ -143,6 +145,27 @@ def _write_metadata(
     (meta / "recordings.txt").write_text("\n".join(str(r.path.resolve()) for r in recordings) + "\n")
 
 
+def _warn_if_rate_disagrees(recording: RealSenseRecording, fps: float) -> None:
+    """One warning when a recording's frame times disagree with the rate its stream declares."""
+    measured = recording.measured_color_fps
+    if measured is None or not rate_disagrees(recording.color_fps, measured):
+        return
+    slots = math.floor(recording.duration_s * fps + 0.5) + 1  # a slot ≤ ½ period past the last frame
+    kept = min(recording.n_color_frames, slots)
+    logger.warning(
+        "%s: the colour stream declares %g fps but its frame times are %.1f ms apart (%.3g fps); "
+        "the %g fps timeline keeps about %d of its %d frames (pass --fps %d to keep every frame)",
+        recording.path,
+        recording.color_fps,
+        1e3 / measured,
+        measured,
+        fps,
+        kept,
+        recording.n_color_frames,
+        round(measured),
+    )
+
+
 def convert_recordings(
     bags: list[Path],
     repo_id: str,
@@ -166,6 +189,8 @@ def convert_recordings(
         fps = config.fps or recordings[0].color_fps
         if round(fps) != fps:
             raise ValueError(f"LeRobot datasets need an integer fps, got {fps}; pass --fps")
+        for recording in recordings:
+            _warn_if_rate_disagrees(recording, fps)
         sizes = {(r.color_intrinsics.width, r.color_intrinsics.height) for r in recordings}
         if len(sizes) != 1:
             raise ValueError(

@@ -52,7 +52,7 @@ from lerobot_handshadow.convert.recording.bag_chunks import (
     MessageReaderConfig,
 )
 from lerobot_handshadow.convert.recording.ros1_messages import layout_for
-from lerobot_handshadow.convert.recording.timeline import ConstantRateTimeline, TimelineReport
+from lerobot_handshadow.convert.recording.timeline import ConstantRateTimeline, TimelineReport, measured_fps
 from lerobot_handshadow.types import Intrinsics, RGBDFrame, RigidTransform
 
 logger = logging.getLogger(__name__)
@@ -130,9 +130,10 @@ class RealSenseRecording:
 
     Attributes: ``path``, ``color_intrinsics``, ``depth_intrinsics``, ``depth_to_color`` (depth
     optical frame → colour optical frame, m), ``depth_units_m``, ``color_fps``/``depth_fps``
-    (nominal, Hz), ``n_color_frames``, ``n_depth_frames``, ``duration_s`` (first to last colour
-    frame), ``color_encoding``, ``file_version`` (None if absent) and ``last_report``
-    (the :class:`TimelineReport` of the last completed :meth:`iter_frames`).
+    (nominal, Hz), ``measured_color_fps`` (from the frame times), ``n_color_frames``,
+    ``n_depth_frames``, ``duration_s`` (first to last colour frame), ``color_encoding``,
+    ``file_version`` (None if absent) and ``last_report`` (the :class:`TimelineReport` of the last
+    completed :meth:`iter_frames`).
     """
 
     def __init__(self, path: Path, config: BagReaderConfig) -> None:
@@ -510,6 +511,12 @@ class RealSenseRecording:
         # The message buffer itself unless byte-swapped: numpy reads uint16 at an odd address too.
         codes = np.ascontiguousarray(rows[:, : 2 * intr.width]).view(dtype)
         return _read_only(codes.astype(np.uint16, copy=False))
+
+    @cached_property
+    def measured_color_fps(self) -> float | None:
+        """Colour frame rate of the bag record times (the index: nothing is decoded), Hz; None
+        with fewer than two frames. Compare with ``color_fps``, what the stream declares."""
+        return measured_fps([e.time * 1e-9 for e in self._reader.indexes[self._color.data.id]])
 
     @cached_property
     def aligner(self) -> DepthAligner:

@@ -14,13 +14,32 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 logger = logging.getLogger(__name__)
 
+RATE_MISMATCH_REL = 0.1
+"""Frame timestamps whose rate differs from the declared one by more than this fraction disagree
+with it (RealSense modes, 6/15/30/60/90 fps, differ by ≥ 1.5x; jitter and drops do not move a
+median interval by 10 %)."""
 _TIE_S = 1e-9
 """A slot exactly half a period after the last colour frame (up to float error) is not output."""
+
+
+def measured_fps(t_s: Sequence[float] | np.ndarray) -> float | None:
+    """Frame rate of capture times ``t_s`` (s, ascending): 1 / the median positive interval;
+    None with fewer than two distinct times."""
+    dt_s = np.diff(np.asarray(t_s, dtype=np.float64))
+    dt_s = dt_s[dt_s > 0]
+    return None if dt_s.size == 0 else float(1.0 / np.median(dt_s))
+
+
+def rate_disagrees(declared_fps: float, measured: float | None) -> bool:
+    """Whether a stream's measured frame rate is not its declared one (``RATE_MISMATCH_REL``)."""
+    return measured is not None and abs(measured - declared_fps) > RATE_MISMATCH_REL * declared_fps
 
 
 @dataclass

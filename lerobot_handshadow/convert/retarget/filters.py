@@ -11,7 +11,9 @@ through unchanged.
   joints). It lags: ``(1 − α) / α`` frames for a ramp.
 * :func:`zero_lag_smooth` — the offline default: a 2nd-order Butterworth low-pass run forward and
   backward (zero phase, no lag), with odd-reflection padding and steady-state initial conditions
-  so segment edges do not droop.
+  so segment edges do not droop. A cutoff the frame rate cannot carry (at or above
+  ``MAX_CUTOFF_OF_NYQUIST`` of ``fps / 2``, e.g. the 6 Hz default at 6 fps) is lowered to that
+  limit, with one logged note per (cutoff, fps): every default works at every camera rate.
 * :class:`OneEuroFilter` — a causal, adaptive streaming filter (Casiez et al., CHI 2012) for a
   live mode: little jitter when still, little lag when moving.
 * :class:`SmoothingConfig` + :func:`smooth` — choose one of the above by configuration.
@@ -23,6 +25,8 @@ The recursions are sequential in time but vectorised over all channels and all t
 
 from __future__ import annotations
 
+import functools
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -30,7 +34,12 @@ from typing import Literal
 
 import numpy as np
 
+logger = logging.getLogger(__name__)
+
 SmoothingMethod = Literal["zero_lag", "ema", "one_euro", "none"]
+MAX_CUTOFF_OF_NYQUIST = 0.8
+"""Highest zero-lag cutoff used, as a fraction of the Nyquist frequency ``fps / 2`` (at 15 fps:
+6 Hz, the landmark default; at 6 fps: 2.4 Hz)."""
 
 
 def valid_runs(valid: np.ndarray) -> np.ndarray:
@@ -182,6 +191,28 @@ def _filtfilt(b: np.ndarray, a: np.ndarray, runs: np.ndarray, length: np.ndarray
     return np.where(length < 3, runs, out)
 
 
+def usable_cutoff_hz(cutoff_hz: float, fps: float) -> float:
+    """``cutoff_hz``, lowered to ``MAX_CUTOFF_OF_NYQUIST · fps / 2`` when above it (noted once)."""
+    limit_hz = MAX_CUTOFF_OF_NYQUIST * fps / 2.0
+    if cutoff_hz <= limit_hz:
+        return cutoff_hz
+    _note_lowered_cutoff(cutoff_hz, fps, limit_hz)
+    return limit_hz
+
+
+@functools.cache
+def _note_lowered_cutoff(cutoff_hz: float, fps: float, limit_hz: float) -> None:
+    logger.info(
+        "smoothing cutoff %g Hz is not below the Nyquist frequency of %g fps (%g Hz): using %g Hz "
+        "(%g of Nyquist); set a lower cutoff_hz to choose another",
+        cutoff_hz,
+        fps,
+        fps / 2.0,
+        limit_hz,
+        MAX_CUTOFF_OF_NYQUIST,
+    )
+
+
 def zero_lag_smooth(x: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
     """Non-causal, zero-phase low-pass of a constant-rate track ``(T, ...)`` sampled at ``fps``.
 
@@ -190,11 +221,15 @@ def zero_lag_smooth(x: np.ndarray, valid: np.ndarray, fps: float, cutoff_hz: flo
     by odd reflection (one cutoff period, at most the run length − 1): straight-line motion
     passes unchanged up to the run's edges, whose end samples stay at their raw values (as with
     any odd-padded forward-backward filter). Runs of one or two samples are returned as they are.
-    ``valid`` is per frame ``(T,)`` or per frame and item (a leading part of ``x``'s shape); all
-    runs of all elements are filtered in one vectorised pass.
+    A cutoff too high for ``fps`` is lowered (:func:`usable_cutoff_hz`). ``valid`` is per frame
+    ``(T,)`` or per frame and item (a leading part of ``x``'s shape); all runs of all elements are
+    filtered in one vectorised pass.
     """
     if fps <= 0.0:
         raise ValueError(f"fps must be positive, got {fps}")
+    if cutoff_hz <= 0.0:
+        raise ValueError(f"cutoff_hz must be positive, got {cutoff_hz:g} Hz")
+    cutoff_hz = usable_cutoff_hz(cutoff_hz, fps)
     b, a = butterworth2(cutoff_hz, fps)
     pad = math.ceil(fps / cutoff_hz)
     return map_runs(x, valid, lambda runs, length: _filtfilt(b, a, runs, length, pad))
@@ -271,7 +306,8 @@ class SmoothingConfig:
     method: SmoothingMethod = "zero_lag"
     """``zero_lag`` (offline default), ``ema`` (the paper), ``one_euro`` (causal) or ``none``."""
     cutoff_hz: float = 6.0
-    """zero_lag: −6 dB frequency of the forward-backward Butterworth."""
+    """zero_lag: −6 dB frequency of the forward-backward Butterworth (lowered, with a note, where
+    the frame rate cannot carry it: :func:`usable_cutoff_hz`)."""
     ema_alpha: float = 0.8
     """ema: weight of the new sample (the paper: 0.8 for landmarks, 0.5 for joints)."""
     one_euro_min_cutoff_hz: float = 1.0

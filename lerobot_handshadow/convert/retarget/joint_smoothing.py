@@ -29,7 +29,8 @@ class JointSmoothingConfig:
 
     method: Literal["zero_lag", "ema", "none"] = "zero_lag"
     cutoff_hz: float = 4.0
-    """zero_lag: −6 dB frequency (hand motion of a pick-and-place is mostly below 2 Hz)."""
+    """zero_lag: −6 dB frequency (hand motion of a pick-and-place is mostly below 2 Hz); lowered to
+    ``0.8 · fps / 2`` with a note where the frame rate cannot carry it (2.4 Hz at 6 fps)."""
     ema_alpha: float = 0.5
     """ema: weight of the new sample (the paper's α_IK)."""
     max_velocity_rad_s: tuple[float, ...] = (4.0, 4.0, 4.0, 4.0, 4.0, 4.0)

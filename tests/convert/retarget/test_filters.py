@@ -2,20 +2,26 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 
 from lerobot_handshadow.convert.retarget.filters import (
+    MAX_CUTOFF_OF_NYQUIST,
     OneEuroFilter,
     SmoothingConfig,
+    _note_lowered_cutoff,
     butterworth2,
     ema,
     estimate_lag_frames,
     one_euro,
     smooth,
+    usable_cutoff_hz,
     valid_runs,
     zero_lag_smooth,
 )
+from lerobot_handshadow.convert.retarget.joint_smoothing import JointSmoothingConfig, smooth_joints
 
 FPS = 30.0
 
@@ -179,3 +185,33 @@ def test_smooth_dispatches_to_each_method() -> None:
         SmoothingConfig("kalman")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="increase strictly"):
         smooth(x, valid, t_s[::-1], SmoothingConfig())
+
+
+@pytest.mark.parametrize("fps", [6.0, 15.0, 30.0, 60.0, 90.0])
+def test_default_smoothing_works_at_every_camera_rate(fps: float, caplog: pytest.LogCaptureFixture) -> None:
+    """The 6 Hz landmark and 4 Hz joint defaults at every RealSense rate: a cutoff at or above
+    0.8 × Nyquist is lowered to it with one note; lines pass, noise is reduced."""
+    _note_lowered_cutoff.cache_clear()
+    caplog.set_level(logging.INFO)
+    t_s = np.arange(int(3 * fps)) / fps
+    rng = np.random.default_rng(0)
+    line = np.stack([2.0 * t_s, 0.5 - t_s], axis=1)
+    noisy = line + rng.normal(0.0, 0.01, line.shape)
+    valid = np.ones(len(t_s), bool)
+    for _ in range(2):  # noted once per (cutoff, fps), not per call
+        y = smooth(noisy, valid, t_s, SmoothingConfig())
+    np.testing.assert_allclose(smooth(line, valid, t_s, SmoothingConfig()), line, atol=1e-9)
+    q = np.column_stack([np.sin(t_s)] * 6) * 0.5
+    q_smooth = smooth_joints(q + rng.normal(0.0, 0.01, q.shape), valid, fps, JointSmoothingConfig())
+    assert np.isfinite(q_smooth).all()
+    notes = [r.getMessage() for r in caplog.records if "smoothing cutoff" in r.getMessage()]
+    limit_hz = MAX_CUTOFF_OF_NYQUIST * fps / 2
+    expected = [c for c in (SmoothingConfig().cutoff_hz, JointSmoothingConfig().cutoff_hz) if c > limit_hz]
+    assert len(notes) == len(expected), notes
+    for cutoff_hz, note in zip(expected, notes, strict=True):
+        assert f"cutoff {cutoff_hz:g} Hz" in note and f"using {limit_hz:g} Hz" in note
+        assert usable_cutoff_hz(cutoff_hz, fps) == limit_hz
+    # White noise through an ideal low-pass at f_c keeps sqrt(2·f_c / fps) of its std. Measured
+    # ratio: 0.66, 0.84, 0.63, 0.43, 0.36 at 6 … 90 fps (theory 0.89, 0.89, 0.63, 0.45, 0.37).
+    used_hz = usable_cutoff_hz(SmoothingConfig().cutoff_hz, fps)
+    assert np.std(y - line) < 0.01 * 1.1 * np.sqrt(2 * used_hz / fps)
