@@ -34,8 +34,7 @@ from collections.abc import Buffer, Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from types import TracebackType
-from typing import Any, Self
+from typing import Any
 
 import cv2
 import numpy as np
@@ -45,15 +44,16 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from lerobot_handshadow.camera.lens import SUPPORTED_DISTORTION_MODELS
-from lerobot_handshadow.convert.depth.align import AlignConfig, DepthAligner
+from lerobot_handshadow.convert.depth.align import AlignConfig
 from lerobot_handshadow.convert.recording.bag_chunks import (
     BagMessage,
     IndexedMessageReader,
     MessageReaderConfig,
 )
+from lerobot_handshadow.convert.recording.base import Recording, RecordingError, read_only
 from lerobot_handshadow.convert.recording.ros1_messages import layout_for
-from lerobot_handshadow.convert.recording.timeline import ConstantRateTimeline, TimelineReport, measured_fps
-from lerobot_handshadow.types import Intrinsics, RGBDFrame, RigidTransform
+from lerobot_handshadow.convert.recording.timeline import measured_fps
+from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 logger = logging.getLogger(__name__)
 
@@ -74,10 +74,6 @@ _STREAM_TOPIC = re.compile(r"^(/device_\d+/sensor_\d+)/([A-Za-z]+)_(\d+)/(image/
 _IMAGE_TYPE = "sensor_msgs/msg/Image"
 _ROSBAG_MAGIC = b"#ROSBAG V2.0\n"
 _TIMESTAMP_DOMAIN_KEY = "timestamp_domain"
-
-
-class RecordingError(ValueError):
-    """A recording that cannot be read; the message names the file and what is wrong."""
 
 
 @dataclass(frozen=True)
@@ -121,25 +117,22 @@ def _rotation_from_quaternion(x: float, y: float, z: float, w: float) -> np.ndar
 
 
 def open_recording(path: str | Path, config: BagReaderConfig | None = None) -> RealSenseRecording:
-    """Open a RealSense SDK ``.bag`` (colour + depth); raises :class:`RecordingError` on bad input."""
+    """Open a RealSense SDK ``.bag`` (colour + depth); raises :class:`RecordingError` on bad input.
+    (:func:`~lerobot_handshadow.convert.recording.sources.open_recording` opens any format.)"""
     return RealSenseRecording(Path(path), config or BagReaderConfig())
 
 
-class RealSenseRecording:
-    """An opened recording (context manager). Metadata is read on opening, frames lazily.
+class RealSenseRecording(Recording):
+    """An opened RealSense ``.bag`` (context manager). Metadata is read on opening, frames lazily.
 
-    Attributes: ``path``, ``color_intrinsics``, ``depth_intrinsics``, ``depth_to_color`` (depth
-    optical frame → colour optical frame, m), ``depth_units_m``, ``color_fps``/``depth_fps``
-    (nominal, Hz), ``measured_color_fps`` (from the frame times), ``n_color_frames``,
-    ``n_depth_frames``, ``duration_s`` (first to last colour frame), ``color_encoding``,
-    ``file_version`` (None if absent) and ``last_report`` (the :class:`TimelineReport` of the last
-    completed :meth:`iter_frames`).
+    The attributes of :class:`~lerobot_handshadow.convert.recording.base.Recording`, and
+    ``file_version`` (None if absent); ``measured_color_fps`` is from the bag record times.
     """
 
     def __init__(self, path: Path, config: BagReaderConfig) -> None:
         self.path = path
         self.config = config
-        self.last_report: TimelineReport | None = None
+        self.align_config = config.align
         if path.is_dir():
             raise RecordingError(f"{path}: is a directory, expected a RealSense .bag file (ROS1)")
         if not path.is_file():
@@ -153,9 +146,6 @@ class RealSenseRecording:
             raise
 
     # -- opening ---------------------------------------------------------------------------
-
-    def _error(self, problem: str) -> RecordingError:
-        return RecordingError(f"{self.path}: {problem}")
 
     def _open_reader(self) -> Reader:
         with self.path.open("rb") as f:
@@ -491,12 +481,12 @@ class RealSenseRecording:
             channels = 4 if encoding.endswith("a8") else 3
             pixels = rows[:, : w * channels].reshape(h, w, channels)
             # rgb8 without row padding is the message buffer itself; other layouts are converted.
-            return _read_only(
+            return read_only(
                 np.ascontiguousarray(pixels[..., 2::-1] if encoding.startswith("bgr") else pixels[..., :3])
             )
         if encoding in ("yuyv", "uyvy"):
             code = cv2.COLOR_YUV2RGB_YUYV if encoding == "yuyv" else cv2.COLOR_YUV2RGB_UYVY
-            return _read_only(cv2.cvtColor(np.ascontiguousarray(rows[:, : 2 * w].reshape(h, w, 2)), code))
+            return read_only(cv2.cvtColor(np.ascontiguousarray(rows[:, : 2 * w].reshape(h, w, 2)), code))
         raise self._error(f"{self._color.prefix}: colour frame encoding {msg.encoding!r} is not supported")
 
     def _decode_depth(self, message: BagMessage) -> np.ndarray:
@@ -510,7 +500,7 @@ class RealSenseRecording:
         dtype = ">u2" if msg.is_bigendian else "<u2"
         # The message buffer itself unless byte-swapped: numpy reads uint16 at an odd address too.
         codes = np.ascontiguousarray(rows[:, : 2 * intr.width]).view(dtype)
-        return _read_only(codes.astype(np.uint16, copy=False))
+        return read_only(codes.astype(np.uint16, copy=False))
 
     @cached_property
     def measured_color_fps(self) -> float | None:
@@ -518,47 +508,11 @@ class RealSenseRecording:
         with fewer than two frames. Compare with ``color_fps``, what the stream declares."""
         return measured_fps([e.time * 1e-9 for e in self._reader.indexes[self._color.data.id]])
 
-    @cached_property
-    def aligner(self) -> DepthAligner:
-        """Depth → colour aligner of this recording (e.g. for ROI alignment of ``depth_raw``)."""
-        return DepthAligner(
-            self.depth_intrinsics,
-            self.color_intrinsics,
-            self.depth_to_color,
-            self.depth_units_m,
-            self.config.align,
-        )
+    def _color_items(self) -> Iterator[tuple[float, BagMessage]]:
+        return self._frames(self._color)
 
-    def iter_frames(
-        self, fps: float | None = None, with_depth: bool = True, align: bool = True
-    ) -> Iterator[RGBDFrame]:
-        """Frames on the constant-rate timeline ``t_s = k / fps`` (default: the colour stream's rate).
-
-        Each frame has its colour image and, with ``with_depth``, the depth frame nearest in time:
-        raw in ``depth_raw``, and aligned to the colour image in ``depth_m`` when ``align``. The
-        images are read-only and stay valid after the recording is closed.
-        """
-        timeline = ConstantRateTimeline(fps or self.color_fps)
-        depth_frames = self._frames(self._depth) if with_depth else None
-        for paired in timeline.pair(self._frames(self._color), depth_frames):
-            depth_raw = self._decode_depth(paired.depth) if paired.depth is not None else None
-            yield RGBDFrame(
-                index=paired.index,
-                t_s=paired.t_s,
-                color_rgb=self._decode_color(paired.color),
-                depth_m=self.aligner.align(depth_raw) if depth_raw is not None and align else None,
-                t_color_s=paired.t_color_s,
-                t_depth_s=paired.t_depth_s,
-                depth_raw=depth_raw,
-            )
-        self.last_report = timeline.report
-
-    def timeline(self, fps: float | None = None) -> TimelineReport:
-        """The :class:`TimelineReport` of iterating at ``fps``, without decoding any image."""
-        timeline = ConstantRateTimeline(fps or self.color_fps)
-        for _ in timeline.pair(self._frames(self._color), self._frames(self._depth)):
-            pass
-        return timeline.report
+    def _depth_items(self) -> Iterator[tuple[float, BagMessage]]:
+        return self._frames(self._depth)
 
     # -- lifetime --------------------------------------------------------------------------
 
@@ -566,25 +520,3 @@ class RealSenseRecording:
         if self._reader.bio is not None:
             self._payloads.close()
             self._reader.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
-    def __repr__(self) -> str:
-        c, d = self.color_intrinsics, self.depth_intrinsics
-        return (
-            f"RealSenseRecording({str(self.path)!r}, colour {c.width}x{c.height} {self.color_encoding} "
-            f"@ {self.color_fps:g} Hz × {self.n_color_frames}, depth {d.width}x{d.height} "
-            f"@ {self.depth_fps:g} Hz × {self.n_depth_frames}, {self.duration_s:.2f} s)"
-        )
-
-
-def _read_only(image: np.ndarray) -> np.ndarray:
-    """``image``, marked read-only: frames are views of the recording or look like them."""
-    image.flags.writeable = False
-    return image
