@@ -14,6 +14,7 @@
 #   gripper           lerobot_handshadow/convert/retarget/gripper.py
 #   joint_smoothing   lerobot_handshadow/convert/retarget/joint_smoothing.py
 #   output            lerobot_handshadow/convert/config.py (dataset contents, units)
+#   recording         lerobot_handshadow/convert/recording/sources.py (ROS 2 bag topics: null = found)
 # Every default works at every RealSense frame rate (6, 15, 30, 60, 90 fps): a zero_lag cutoff_hz
 # at or above 0.8 × fps/2 is lowered to that limit, with one logged note (2.4 Hz at 6 fps).
 camera:
@@ -144,6 +145,14 @@ output:
   units: degrees
   vcodec: h264
   writer_niceness: 10
+recording:
+  ros2:
+    color_info_topic: null
+    color_topic: null
+    depth_info_topic: null
+    depth_topic: null
+    depth_units_m: 0.001
+    extrinsics_topic: null
 selection:
   follow: right
   max_jump: 1.5

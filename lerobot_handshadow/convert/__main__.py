@@ -43,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=[],
         metavar="PATH",
-        help="RealSense SDK .bag file or a folder of them; repeat for several (one episode each)",
+        help="recording: RealSense .bag, ROS 2 bag (.mcap, .db3 or its folder) or frame folder, or a folder "
+        "of them; repeat for several (one episode each)",
     )
     source.add_argument(
         "--landmarks",
@@ -88,21 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def collect_bags(paths: list[Path]) -> list[Path]:
-    """Expand folders into their ``*.bag`` files (sorted); every path must exist."""
-    from lerobot_handshadow.convert.recording.bag_reader import RecordingError
+    """Each path as a recording, or a folder of recordings expanded (sorted); every path must exist."""
+    from lerobot_handshadow.convert.recording.sources import find_recordings
 
-    bags: list[Path] = []
-    for path in paths:
-        if path.is_dir():
-            found = sorted(path.glob("*.bag"))
-            if not found:
-                raise RecordingError(f"{path}: folder contains no .bag files")
-            bags.extend(found)
-        elif path.exists():
-            bags.append(path)
-        else:
-            raise RecordingError(f"{path}: no such file or folder")
-    return bags
+    return find_recordings(paths)
 
 
 def main(argv: list[str] | None = None) -> int:

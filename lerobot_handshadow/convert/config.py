@@ -20,6 +20,7 @@ from lerobot_handshadow.convert.depth.deproject import DeprojectConfig
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
 from lerobot_handshadow.convert.observe import ObserveConfig
+from lerobot_handshadow.convert.recording.sources import RecordingConfig
 from lerobot_handshadow.convert.retarget.filters import SmoothingConfig
 from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig
 from lerobot_handshadow.convert.retarget.gripper import GripperConfig
@@ -46,6 +47,8 @@ class ConvertConfig:
 
     fps: float | None = None
     """Output frame rate; default: the colour stream's rate."""
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+    """How recordings are read (ROS 2 bags: topic names, found automatically by default)."""
     task: str = "Pick up the object and place it at the target location."
     urdf: str | None = None
     """SO-101 URDF for kinematics (your calibrated one); default: the built-in official geometry."""

@@ -26,7 +26,7 @@ from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deprojec
 from lerobot_handshadow.convert.hands.chunked import ChunkedDetection, ChunkStats
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
-from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording
+from lerobot_handshadow.convert.recording.base import Recording
 from lerobot_handshadow.convert.recording.prefetch import prefetch
 from lerobot_handshadow.convert.recording.timeline import TimelineReport
 from lerobot_handshadow.types import NUM_LANDMARKS, HandDetection, RGBDFrame
@@ -124,7 +124,7 @@ def detect_frames(
 
 def _lift(
     batch: list[tuple[RGBDFrame, HandDetection | None]],
-    recording: RealSenseRecording,
+    recording: Recording,
     deproject: DeprojectConfig,
     columns: dict[str, list],
     on_frame: Callable[[int, bool], None] | None,
@@ -156,7 +156,7 @@ def _lift(
 
 
 def observe_hand(
-    recording: RealSenseRecording,
+    recording: Recording,
     detector: HandDetector | Sequence[HandDetector],
     selector: HandSelector,
     deproject: DeprojectConfig,

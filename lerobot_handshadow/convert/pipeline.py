@@ -35,7 +35,8 @@ from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
-from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, open_recording
+from lerobot_handshadow.convert.recording.base import Recording
+from lerobot_handshadow.convert.recording.sources import open_recording
 from lerobot_handshadow.convert.recording.timeline import rate_disagrees
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
@@ -53,7 +54,7 @@ class ConversionResult:
 
 
 def retarget_recording(
-    recording: RealSenseRecording,
+    recording: Recording,
     config: ConvertConfig,
     fps: float,
     chain: SerialChain,
@@ -93,7 +94,7 @@ def retarget_recording(
 
 def _convert_episode(
     writer: EpisodeWriter,
-    recording: RealSenseRecording,
+    recording: Recording,
     config: ConvertConfig,
     fps: float,
     chain: SerialChain,
@@ -126,7 +127,7 @@ def _convert_episode(
 
 def _write_metadata(
     staging: Path,
-    recordings: list[RealSenseRecording],
+    recordings: list[Recording],
     trajectories: list[Trajectory],
     reports: list[quality.EpisodeQuality],
     config: ConvertConfig,
@@ -145,7 +146,7 @@ def _write_metadata(
     (meta / "recordings.txt").write_text("\n".join(str(r.path.resolve()) for r in recordings) + "\n")
 
 
-def _warn_if_rate_disagrees(recording: RealSenseRecording, fps: float) -> None:
+def _warn_if_rate_disagrees(recording: Recording, fps: float) -> None:
     """One warning when a recording's frame times disagree with the rate its stream declares."""
     measured = recording.measured_color_fps
     if measured is None or not rate_disagrees(recording.color_fps, measured):
@@ -184,7 +185,7 @@ def convert_recordings(
     if not bags:
         raise ValueError("no recordings given")
     check_root(root, overwrite)  # fail before any work
-    recordings = [open_recording(path) for path in bags]  # validates every bag before any work
+    recordings = [open_recording(path, config.recording) for path in bags]  # validates all before any work
     try:
         fps = config.fps or recordings[0].color_fps
         if round(fps) != fps:
@@ -199,7 +200,8 @@ def convert_recordings(
         width, height = sizes.pop()
         with atomic_dataset_root(root, overwrite) as staging, scratch_folder(staging) as scratch:
             spec = DatasetSpec(
-                repo_id, staging, scratch, int(fps), height, width, config.output, config.task, config.urdf
+                repo_id, staging, scratch, int(fps), height, width, config.output, config.task, config.urdf,
+                config.recording,
             )
             writer = EpisodeWriter(spec, progress)  # first: its imports take seconds, on the other core
             trajectories: list[Trajectory] = []

@@ -155,12 +155,12 @@ class BagSource(PreviewSource):
         from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
         from lerobot_handshadow.convert.config import load_config
         from lerobot_handshadow.convert.pipeline import retarget_recording
-        from lerobot_handshadow.convert.recording.bag_reader import open_recording
+        from lerobot_handshadow.convert.recording.sources import open_recording
         from lerobot_handshadow.robot.kinematics import load_chain
         from lerobot_handshadow.robot.so101 import BUILTIN_URDF
 
         config = load_config(config_path)
-        self._recording = open_recording(bag)
+        self._recording = open_recording(bag, config.recording)
         try:
             self._fps = float(config.fps or self._recording.color_fps)
             chain = load_chain(config.urdf or BUILTIN_URDF)

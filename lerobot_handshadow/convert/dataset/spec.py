@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot_handshadow.convert.dataset.output_config import OutputConfig
+from lerobot_handshadow.convert.recording.sources import RecordingConfig
 
 
 @dataclass(frozen=True)
@@ -25,3 +26,5 @@ class DatasetSpec:
     task: str
     urdf: str | None = None
     """SO-101 URDF of the optional simulated view."""
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+    """How the writer process reads the recordings (as the converter does)."""

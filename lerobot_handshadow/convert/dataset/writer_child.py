@@ -34,8 +34,8 @@ from lerobot_handshadow.convert.dataset.dataset_writer import (
 from lerobot_handshadow.convert.dataset.fast_exit import exit_now
 from lerobot_handshadow.convert.dataset.spec import DatasetSpec
 from lerobot_handshadow.convert.errors import ConversionError
-from lerobot_handshadow.convert.recording.bag_reader import open_recording
 from lerobot_handshadow.convert.recording.frame_gate import Fate, FrameGate
+from lerobot_handshadow.convert.recording.sources import open_recording
 
 if TYPE_CHECKING:
     from lerobot_handshadow.convert.dataset.video_encoder import VideoEncoder
@@ -169,7 +169,7 @@ def _stream_videos(
     templates: dict[str, np.ndarray] = {}
     written: list[int] = []
     done = False
-    with open_recording(bag) as recording:
+    with open_recording(bag, spec.recording) as recording:
         frames = recording.iter_frames(fps=fps, with_depth=output.depth_video, align=output.depth_video)
         bar = tqdm(
             total=int(recording.duration_s * fps) + 1,

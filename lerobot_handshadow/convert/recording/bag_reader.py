@@ -50,7 +50,12 @@ from lerobot_handshadow.convert.recording.bag_chunks import (
     IndexedMessageReader,
     MessageReaderConfig,
 )
-from lerobot_handshadow.convert.recording.base import Recording, RecordingError, read_only
+from lerobot_handshadow.convert.recording.base import (
+    Recording,
+    RecordingError,
+    read_only,
+    rotation_from_quaternion,
+)
 from lerobot_handshadow.convert.recording.ros1_messages import layout_for
 from lerobot_handshadow.convert.recording.timeline import measured_fps
 from lerobot_handshadow.types import Intrinsics, RigidTransform
@@ -100,20 +105,6 @@ class StreamTopics:
 def _normalise_model(name: str) -> str:
     model = name.strip().lower().replace(" ", "_") or "none"
     return DISTORTION_ALIASES.get(model, model)
-
-
-def _rotation_from_quaternion(x: float, y: float, z: float, w: float) -> np.ndarray:
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if n == 0:
-        raise ValueError("zero quaternion")
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def open_recording(path: str | Path, config: BagReaderConfig | None = None) -> RealSenseRecording:
@@ -366,7 +357,7 @@ class RealSenseRecording(Recording):
                     continue
                 q, t = tf.rotation, tf.translation
                 try:
-                    R = _rotation_from_quaternion(q.x, q.y, q.z, q.w)
+                    R = rotation_from_quaternion(q.x, q.y, q.z, q.w)
                 except ValueError:
                     raise self._error(f"{topic} holds a zero quaternion, not a rotation") from None
                 return topic.rsplit("/", 1)[1], RigidTransform(R, np.array([t.x, t.y, t.z], dtype=np.float64))

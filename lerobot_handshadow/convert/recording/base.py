@@ -10,6 +10,7 @@ behaves the same downstream (``observe``, ``pipeline``, the writer process).
 from __future__ import annotations
 
 import abc
+import math
 from collections.abc import Iterator
 from functools import cached_property
 from pathlib import Path
@@ -143,3 +144,18 @@ def read_only(image: np.ndarray) -> np.ndarray:
     """``image``, marked read-only: frames are views of the recording or look like them."""
     image.flags.writeable = False
     return image
+
+
+def rotation_from_quaternion(x: float, y: float, z: float, w: float) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w), normalised; ValueError for a zero one."""
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if n == 0:
+        raise ValueError("zero quaternion")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
