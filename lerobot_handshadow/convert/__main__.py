@@ -19,6 +19,9 @@ examples:
   # every .bag in a folder, your own camera pose and IK settings, replace an earlier dataset
   python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/pick_cube --root data/pick_cube \\
       --config configs/my_camera.yaml --overwrite
+  # a ROS 2 bag as realsense-ros records it (folder, .mcap or .db3), or a frame folder (camera.yaml,
+  # color/, depth/): the same command; ROS 2 topics are found automatically (config: recording.ros2)
+  python -m lerobot_handshadow.convert --bag rosbag2_2026_01_01 --repo-id user/pick_cube
   # the built-in sample (a rendered hand doing a pick-and-place), no recording needed
   python -m lerobot_handshadow.convert --sample --repo-id local/handshadow_sample --root outputs/sample
 
