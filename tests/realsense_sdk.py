@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 rs = pytest.importorskip(
-    "pyrealsense2", reason="pyrealsense2 (the RealSense SDK, a dev dependency) is not importable"
+    "pyrealsense2",
+    reason="pyrealsense2 (the RealSense SDK, a dev dependency) or its libusb-1.0-0 is not importable",
+    exc_type=ImportError,  # also a present module whose shared library is missing
 )
 
 PLAYBACK_TIMEOUT_S = 60.0

@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from bag_helpers import BASELINE, SMALL_COLOR, SMALL_DEPTH, depth_frame, write_recording
 from realsense_sdk import play_back
 
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
@@ -141,3 +142,21 @@ def test_the_real_sdk_recording_reads_the_same_in_the_sdk_and_ours(sdk_bag: Path
     assert frame.t_depth_s == pytest.approx(
         (sdk.depth.timestamps_ms[nearest] - sdk.color.timestamps_ms[0]) * 1e-3
     )
+
+
+def test_the_reader_tests_recordings_play_back(tmp_path: Path) -> None:
+    """The helper every reader test writes with (bag_helpers.write_recording): drops, jitter, yuyv."""
+    color_t = [0.0, 0.034, 0.066, 0.134, 0.166]  # one frame missing, 1 ms jitter
+    depth_t = [0.001, 0.033, 0.067, 0.1, 0.133, 0.167]
+    bag = write_recording(tmp_path / "helper.bag", color_t, depth_t, color_encoding="yuyv")
+    sdk = play_back(bag)
+    np.testing.assert_allclose(sdk.color.timestamps_ms, np.array(color_t) * 1e3, atol=1e-6)
+    np.testing.assert_allclose(sdk.depth.timestamps_ms, np.array(depth_t) * 1e3, atol=1e-6)
+    assert (sdk.color.format, sdk.color.width, sdk.depth.width) == (
+        "yuyv",
+        SMALL_COLOR.width,
+        SMALL_DEPTH.width,
+    )
+    for j, image in enumerate(sdk.depth.images):
+        np.testing.assert_array_equal(image, depth_frame(j))
+    np.testing.assert_allclose(sdk.t_depth_to_color_m, BASELINE.t_m, atol=1e-9)
