@@ -27,6 +27,9 @@ examples:
   python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/ds --workers 2 --on-error skip
   python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/ds --executor slurm \
       --workers 64 --shards 200 --slurm-partition cpu --logs-dir /shared/logs/ds
+  # a ROS 2 bag as realsense-ros records it (folder, .mcap or .db3), or a frame folder (camera.yaml,
+  # color/, depth/): the same command; ROS 2 topics are found automatically (config: recording.ros2)
+  python -m lerobot_handshadow.convert --bag rosbag2_2026_01_01 --repo-id user/pick_cube
   # the built-in sample (a rendered hand doing a pick-and-place), no recording needed
   python -m lerobot_handshadow.convert --sample --repo-id local/handshadow_sample --root outputs/sample
 
@@ -51,7 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=[],
         metavar="PATH",
-        help="RealSense SDK .bag file or a folder of them; repeat for several (one episode each)",
+        help="recording: RealSense .bag, ROS 2 bag (.mcap, .db3 or its folder) or frame folder, or a folder "
+        "of them; repeat for several (one episode each)",
     )
     source.add_argument(
         "--landmarks",
@@ -133,21 +137,10 @@ def _positive_int(text: str) -> int:
 
 
 def collect_bags(paths: list[Path]) -> list[Path]:
-    """Expand folders into their ``*.bag`` files (sorted); every path must exist."""
-    from lerobot_handshadow.convert.recording.bag_reader import RecordingError
+    """Each path as a recording, or a folder of recordings expanded (sorted); every path must exist."""
+    from lerobot_handshadow.convert.recording.sources import find_recordings
 
-    bags: list[Path] = []
-    for path in paths:
-        if path.is_dir():
-            found = sorted(path.glob("*.bag"))
-            if not found:
-                raise RecordingError(f"{path}: folder contains no .bag files")
-            bags.extend(found)
-        elif path.exists():
-            bags.append(path)
-        else:
-            raise RecordingError(f"{path}: no such file or folder")
-    return bags
+    return find_recordings(paths)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -26,6 +26,7 @@ from lerobot_handshadow.convert.depth.deproject import DeprojectConfig
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
 from lerobot_handshadow.convert.observe import ObserveConfig
+from lerobot_handshadow.convert.recording.sources import RecordingConfig
 from lerobot_handshadow.convert.retarget.filters import SmoothingConfig, butterworth2
 from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig
 from lerobot_handshadow.convert.retarget.gripper import GripperConfig
@@ -54,6 +55,8 @@ class ConvertConfig:
 
     fps: float | None = None
     """Output frame rate; default: the colour stream's rate."""
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+    """How recordings are read (ROS 2 bags: topic names, found automatically by default)."""
     task: str = "Pick up the object and place it at the target location."
     urdf: str | None = None
     """SO-101 URDF for kinematics (your calibrated one); default: the built-in official geometry."""
@@ -83,11 +86,13 @@ class ConvertConfig:
             raise ValueError(f"camera: {err}") from None
 
     def check_rate(self, fps: float) -> None:
-        """Fail (before any work) if a setting cannot work at output rate ``fps``: the zero-lag
-        smoothing cutoffs must lie below the Nyquist frequency ``fps / 2``."""
+        """Fail (before any work) if a setting cannot work at output rate ``fps``: a zero-lag
+        smoothing cutoff you set must lie below the Nyquist frequency ``fps / 2``. A default cutoff
+        the rate cannot carry is lowered instead, with a note (``filters.usable_cutoff_hz``)."""
         for key, smoothing in (("landmark_smoothing", self.landmark_smoothing),
                                ("joint_smoothing", self.joint_smoothing)):
-            if smoothing.method == "zero_lag":
+            default = type(smoothing)().cutoff_hz
+            if smoothing.method == "zero_lag" and smoothing.cutoff_hz != default:
                 try:
                     butterworth2(smoothing.cutoff_hz, fps)
                 except ValueError as err:

@@ -10,6 +10,7 @@ saves the episode with them while pass 1 of the next recording starts.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +37,10 @@ from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
-from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, RecordingError, open_recording
+from lerobot_handshadow.convert.recording.bag_reader import RecordingError
+from lerobot_handshadow.convert.recording.base import Recording
+from lerobot_handshadow.convert.recording.sources import open_recording
+from lerobot_handshadow.convert.recording.timeline import rate_disagrees
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
 from lerobot_handshadow.robot.so101 import BUILTIN_URDF
@@ -58,7 +62,7 @@ class ConversionResult:
 
 
 def retarget_recording(
-    recording: RealSenseRecording,
+    recording: Recording,
     config: ConvertConfig,
     fps: float,
     chain: SerialChain,
@@ -100,7 +104,7 @@ def retarget_recording(
 
 def _convert_episode(
     writer: EpisodeWriter,
-    recording: RealSenseRecording,
+    recording: Recording,
     config: ConvertConfig,
     fps: float,
     chain: SerialChain,
@@ -133,7 +137,7 @@ def _convert_episode(
 
 def _write_metadata(
     staging: Path,
-    recordings: list[RealSenseRecording],
+    recordings: list[Recording],
     trajectories: list[Trajectory],
     reports: list[quality.EpisodeQuality],
     config: ConvertConfig,
@@ -152,6 +156,27 @@ def _write_metadata(
     save_camera_model(meta / "camera.json", camera)
     (meta / "config.yaml").write_text(dump_config(config))
     (meta / "recordings.txt").write_text("\n".join(str(r.path.resolve()) for r in recordings) + "\n")
+
+
+def _warn_if_rate_disagrees(recording: Recording, fps: float) -> None:
+    """One warning when a recording's frame times disagree with the rate its stream declares."""
+    measured = recording.measured_color_fps
+    if measured is None or not rate_disagrees(recording.color_fps, measured):
+        return
+    slots = math.floor(recording.duration_s * fps + 0.5) + 1  # a slot ≤ ½ period past the last frame
+    kept = min(recording.n_color_frames, slots)
+    logger.warning(
+        "%s: the colour stream declares %g fps but its frame times are %.1f ms apart (%.3g fps); "
+        "the %g fps timeline keeps about %d of its %d frames (pass --fps %d to keep every frame)",
+        recording.path,
+        recording.color_fps,
+        1e3 / measured,
+        measured,
+        fps,
+        kept,
+        recording.n_color_frames,
+        round(measured),
+    )
 
 
 def convert_recordings(
@@ -181,16 +206,18 @@ def convert_recordings(
     inputs = [*bags, *inputs]
     root = check_root(root, overwrite, inputs)  # fail before any work
     skipped: list[quality.SkippedRecording] = []
-    recordings = _open_all(bags, on_error, skipped)  # validates every bag before any work
+    recordings = _open_all(bags, config, on_error, skipped)  # validates every bag before any work
     try:
         fps = config.fps or recordings[0].color_fps
         if round(fps) != fps:
             raise ValueError(f"LeRobot datasets need an integer fps, got {fps}; pass --fps")
-        slowest = min(recordings, key=lambda r: r.color_fps)
-        if fps > slowest.color_fps * (1 + 1e-6):
+        for recording in recordings:
+            _warn_if_rate_disagrees(recording, fps)
+        fastest = max(recordings, key=_frame_rate)
+        if fps > _frame_rate(fastest) * (1 + 1e-6):
             raise ValueError(
-                f"--fps {fps:g} is above the colour stream's {slowest.color_fps:g} fps of {slowest.path}: "
-                "every extra frame would be a duplicate; give at most that rate"
+                f"--fps {fps:g} is above the {_frame_rate(fastest):g} fps of {fastest.path}'s colour "
+                "frames: every extra frame would be a duplicate; give at most that rate"
             )
         config.check_rate(fps)
         sizes = {(r.color_intrinsics.width, r.color_intrinsics.height) for r in recordings}
@@ -203,7 +230,7 @@ def convert_recordings(
             staging = work.dataset
             spec = DatasetSpec(
                 repo_id, staging, work.scratch, int(fps), height, width, config.output, config.task,
-                config.urdf,
+                config.urdf, config.recording,
             )
             writer: EpisodeWriter | None = None
             trajectories: list[Trajectory] = []
@@ -213,7 +240,7 @@ def convert_recordings(
                 with held_interrupts():
                     writer = EpisodeWriter(spec, progress)
                 chain = load_chain(config.urdf or BUILTIN_URDF)
-                converted: list[RealSenseRecording] = []
+                converted: list[Recording] = []
                 for recording in recordings:
                     try:
                         trajectories.append(
@@ -245,15 +272,20 @@ def convert_recordings(
     return ConversionResult(root=root, reports=reports, skipped=skipped)
 
 
+def _frame_rate(recording: Recording) -> float:
+    """The colour stream's rate: the declared one, or the frame times' if they are faster."""
+    return max(recording.color_fps, recording.measured_color_fps or 0.0)
+
+
 def _open_all(
-    bags: list[Path], on_error: OnError, skipped: list[quality.SkippedRecording]
-) -> list[RealSenseRecording]:
+    bags: list[Path], config: ConvertConfig, on_error: OnError, skipped: list[quality.SkippedRecording]
+) -> list[Recording]:
     """Open (and so validate) every recording; with ``"skip"`` the unreadable ones are reported."""
     recordings = []
     try:
         for path in bags:
             try:
-                recordings.append(open_recording(path))
+                recordings.append(open_recording(path, config.recording))
             except RecordingError as err:
                 _skip_or_raise(path, err, on_error, skipped)
     except BaseException:
