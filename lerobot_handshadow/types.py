@@ -116,6 +116,10 @@ class HandDetection:
     """Handedness/detection confidence in [0, 1]."""
     z_rel: np.ndarray | None = None
     """(21,) relative depth the detector may give (MediaPipe's normalised z), unitless."""
+    p_world_m: np.ndarray | None = None
+    """(21, 3) the detector's metric 3-D hand, if it gives one (MediaPipe's ``hand_world_landmarks``):
+    metres, origin near the hand's centre, axes roughly those of the camera (x right, y down, z away);
+    its shape (bone lengths, finger directions) does not depend on depth. None when unknown."""
 
 
 @dataclass

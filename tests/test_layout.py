@@ -13,7 +13,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "lerobot_handshadow"
 
-STAGES = ("depth", "recording", "hands", "camera_pose", "retarget", "dataset", "sample")
+STAGES = ("depth", "recording", "hands", "lift", "camera_pose", "retarget", "dataset", "sample")
 """The converter's stage folders in data-flow order: a stage imports only the stages before it."""
 
 SHARED = ("lerobot_handshadow.types", "lerobot_handshadow.camera", "lerobot_handshadow.robot",

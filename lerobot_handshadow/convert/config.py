@@ -19,6 +19,7 @@ from lerobot_handshadow.convert.dataset.output_config import OutputConfig
 from lerobot_handshadow.convert.depth.deproject import DeprojectConfig
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
+from lerobot_handshadow.convert.lift.config_lift import LiftConfig
 from lerobot_handshadow.convert.observe import ObserveConfig
 from lerobot_handshadow.convert.retarget.filters import SmoothingConfig
 from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig
@@ -42,7 +43,7 @@ class GapPolicyConfig:
 
 @dataclass
 class ConvertConfig:
-    """All stages of ``bag → landmarks → 3-D → base frame → target → IK → gripper → smoothing → dataset``."""
+    """All stages: ``bag → landmarks → 3-D (lift) → base → target → IK → gripper → smoothing → dataset``."""
 
     fps: float | None = None
     """Output frame rate; default: the colour stream's rate."""
@@ -57,6 +58,9 @@ class ConvertConfig:
     observe: ObserveConfig = field(default_factory=ObserveConfig)
     """How pass 1 uses the CPU cores (parallel detectors, prefetch)."""
     deproject: DeprojectConfig = field(default_factory=DeprojectConfig)
+    lift: LiftConfig = field(default_factory=LiftConfig)
+    """``fit``: the detector's metric hand placed by depth (occluded landmarks flagged and completed);
+    ``depth``: the paper's per-landmark deprojection."""
     landmark_smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     gaps: GapPolicyConfig = field(default_factory=GapPolicyConfig)
     hand_pose: HandPoseConfig = field(default_factory=HandPoseConfig)

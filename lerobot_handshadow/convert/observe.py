@@ -22,10 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, window_median
 from lerobot_handshadow.convert.hands.chunked import ChunkedDetection, ChunkStats
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
+from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus, fit_hands
 from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording
 from lerobot_handshadow.convert.recording.prefetch import prefetch
 from lerobot_handshadow.convert.recording.timeline import TimelineReport
@@ -98,7 +99,17 @@ class HandObservations:
     landmark_valid: np.ndarray
     """(T, 21) bool: the landmark has a 3-D position."""
     hand_accepted: np.ndarray
-    """(T,) bool: the paper's 50 % rule passed."""
+    """(T,) bool: the hand has 3-D landmarks (``lift.method: depth``: the paper's 50 % rule passed;
+    ``fit``: the shape fit was accepted)."""
+    any_detection: np.ndarray | None = None
+    """(T,) bool: the detector found some hand (followed or not)."""
+    lift_status: np.ndarray | None = None
+    """(T,) int8 :class:`~lerobot_handshadow.convert.lift.LiftStatus` of the frame."""
+    lift_consistent: np.ndarray | None = None
+    """(T, 21) bool: the landmark's own depth agreed with the fitted hand (``fit``; with ``depth``:
+    the landmark had a depth)."""
+    lift_residual_m: np.ndarray | None = None
+    """(T, 21) measured − fitted depth of each landmark centre (m; NaN without a depth or a fit)."""
     timeline: TimelineReport | None = None
     """How the recording was resampled onto the constant-rate timeline."""
     chunks: ChunkStats | None = None
@@ -123,32 +134,49 @@ def detect_frames(
 
 
 def _lift(
-    batch: list[tuple[RGBDFrame, HandDetection | None]],
+    batch: list[tuple[RGBDFrame, HandDetection | None, bool]],
     recording: RealSenseRecording,
     deproject: DeprojectConfig,
+    lift: LiftConfig,
     columns: dict[str, list],
     on_frame: Callable[[int, bool], None] | None,
 ) -> None:
-    """Align and deproject the chosen hands of ``batch`` (frames in timeline order), append each
-    frame's row to ``columns``, call ``on_frame``, and empty ``batch``."""
+    """Align and lift the chosen hands of ``batch`` (frame, followed hand, any hand detected; in
+    timeline order), append each frame's row to ``columns``, call ``on_frame``, and empty ``batch``."""
     intr = recording.color_intrinsics
-    depths = [frame.depth_raw for frame, hand in batch if hand is not None]
-    uvs = [hand.uv_px for _, hand in batch if hand is not None]
-    windows_m = iter(recording.aligner.align_window_stacks(depths, np.stack(uvs), deproject.window_px)
-                     if uvs else ())
-    for frame, hand in batch:
+    depths = [frame.depth_raw for frame, hand, _ in batch if hand is not None]
+    uvs = [hand.uv_px for _, hand, _ in batch if hand is not None]
+    w = deproject.window_px
+    windows = recording.aligner.align_window_stacks(depths, np.stack(uvs), w) if uvs else None
+    fitted = None
+    if lift.method == "fit" and uvs:
+        hands = [hand for _, hand, _ in batch if hand is not None]
+        world = np.stack([np.full((NUM_LANDMARKS, 3), np.nan) if h.p_world_m is None else h.p_world_m
+                          for h in hands])
+        z_m = window_median(windows.reshape(-1, w * w), deproject).reshape(len(hands), NUM_LANDMARKS)
+        fitted = fit_hands(np.stack(uvs), world, z_m, intr, lift)
+    k = 0
+    for frame, hand, seen in batch:
         uv = np.full((NUM_LANDMARKS, 2), np.nan)
         p_cam = np.full((NUM_LANDMARKS, 3), np.nan)
         ok = np.zeros(NUM_LANDMARKS, dtype=bool)
-        accepted = False
+        residual = np.full(NUM_LANDMARKS, np.nan)
+        accepted, status = False, LiftStatus.NO_HAND
         if hand is not None:
             uv = hand.uv_px
-            p_cam, ok, accepted = deproject_landmarks(uv, next(windows_m), intr, deproject)
-        for key, value in zip(
-            columns,
-            (frame.t_s, frame.t_color_s, frame.t_depth_s, uv, hand is not None, p_cam, ok, accepted),
-            strict=True,
-        ):
+            p_cam, ok, accepted = deproject_landmarks(uv, windows[k], intr, deproject)
+            status = LiftStatus.OK if accepted else LiftStatus.NO_DEPTH
+            if fitted is not None and fitted.status[k] != LiftStatus.NO_SHAPE:
+                status = LiftStatus(fitted.status[k])
+                accepted = status == LiftStatus.OK
+                p_cam, ok, residual = fitted.p_cam_m[k], fitted.consistent[k], fitted.residual_m[k]
+            elif fitted is not None:
+                status = LiftStatus.NO_SHAPE
+            k += 1
+        row = (frame.t_s, frame.t_color_s, frame.t_depth_s, uv, hand is not None, p_cam,
+               ok if lift.method == "depth" or status == LiftStatus.NO_SHAPE else np.isfinite(p_cam[:, 0]),
+               accepted, seen, status, ok, residual)
+        for key, value in zip(columns, row, strict=True):
             columns[key].append(value)
         if on_frame is not None:
             on_frame(frame.index, accepted)
@@ -164,32 +192,43 @@ def observe_hand(
     progress: bool = True,
     config: ObserveConfig | None = None,
     on_frame: Callable[[int, bool], None] | None = None,
+    lift: LiftConfig | None = None,
 ) -> HandObservations:
-    """Detect, select and deproject the followed hand in every timeline frame of ``recording``.
+    """Detect, select and lift (``lift``, default :class:`LiftConfig`) the followed hand in every
+    timeline frame of ``recording``.
 
     ``detector``: one detector, or several independent instances of the same kind (fresh, VIDEO
     mode) to run in parallel on interleaved chunks of the timeline. ``on_frame(index, accepted)``
     is called after each frame, in timeline order (e.g. :meth:`FrameGate.observe`).
     """
     config = config or ObserveConfig()
+    lift = lift or LiftConfig()
     detectors = [detector] if isinstance(detector, HandDetector) else list(detector)
     if not detectors:
         raise ValueError("observe_hand needs at least one hand detector")
-    columns: dict[str, list] = {k: [] for k in ("t", "tc", "td", "uv", "det", "p", "ok", "acc")}
+    columns: dict[str, list] = {
+        k: [] for k in ("t", "tc", "td", "uv", "det", "p", "ok", "acc", "seen", "status", "cons", "res")
+    }
     frames = prefetch(recording.iter_frames(fps=fps, with_depth=True, align=False), config.prefetch_frames)
     total = int(recording.duration_s * fps) + 1
     detected, chunk_stats = detect_frames(frames, detectors, config)
-    batch: list[tuple[RGBDFrame, HandDetection | None]] = []
+    batch: list[tuple[RGBDFrame, HandDetection | None, bool]] = []
     for frame, detections in tqdm(
         detected, total=total, desc=f"detect {recording.path.name}",
         unit="frame", disable=not progress
     ):
-        batch.append((frame, selector.update(detections, frame.t_s)))
+        batch.append((frame, selector.update(detections, frame.t_s), bool(detections)))
         if len(batch) == config.align_batch_frames:
-            _lift(batch, recording, deproject, columns, on_frame)
-    _lift(batch, recording, deproject, columns, on_frame)
+            _lift(batch, recording, deproject, lift, columns, on_frame)
+    _lift(batch, recording, deproject, lift, columns, on_frame)
     if not columns["t"]:
         raise ValueError(f"{recording.path}: the recording has no frames on its timeline")
+    no_shape = sum(1 for status in columns["status"] if status == LiftStatus.NO_SHAPE)
+    if no_shape:
+        logger.warning(
+            "%s: the detector gave no metric hand shape in %d frames; they were lifted with the paper's "
+            "per-landmark deprojection (lift.method: depth)", recording.path.name, no_shape,
+        )
     if chunk_stats is not None:
         logger.info(
             "%s: %d detectors on %d chunks: %d handed over, %d detected again by the previous detector, "
@@ -218,4 +257,8 @@ def observe_hand(
         p_cam_m=np.asarray(columns["p"]),
         landmark_valid=np.asarray(columns["ok"]),
         hand_accepted=np.asarray(columns["acc"]),
+        any_detection=np.asarray(columns["seen"]),
+        lift_status=np.asarray(columns["status"], dtype=np.int8),
+        lift_consistent=np.asarray(columns["cons"]),
+        lift_residual_m=np.asarray(columns["res"]),
     )

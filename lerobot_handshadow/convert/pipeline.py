@@ -72,7 +72,7 @@ def retarget_recording(
     try:
         obs = observe_hand(
             recording, detectors, HandSelector(config.selection), config.deproject, fps, progress, observe,
-            on_frame,
+            on_frame, config.lift,
         )
     finally:
         if detector is None:

@@ -18,7 +18,8 @@ looks like a left hand.
 
 Per-landmark presence: MediaPipe's hand model gives no per-landmark visibility/presence (the
 fields are unset), so it is 1.0 unless MediaPipe provides one. ``score`` is the handedness
-score; ``z_rel`` is MediaPipe's relative depth (wrist-relative, about the image-width scale).
+score; ``z_rel`` is MediaPipe's relative depth (wrist-relative, about the image-width scale);
+``p_world_m`` MediaPipe's ``hand_world_landmarks`` (metres, origin at the hand's centre).
 """
 
 from __future__ import annotations
@@ -130,12 +131,17 @@ class MediaPipeHandDetector(HandDetector):
         image = mp.Image(image_format=mp.ImageFormat.SRGB, data=np.ascontiguousarray(color_rgb))
         result = self._landmarker.detect_for_video(image, timestamp_ms)
         height, width = color_rgb.shape[:2]
+        world = result.hand_world_landmarks or [None] * len(result.hand_landmarks)
         return [
-            self._to_detection(landmarks, categories, width, height)
-            for landmarks, categories in zip(result.hand_landmarks, result.handedness, strict=True)
+            self._to_detection(landmarks, categories, width, height, world_landmarks)
+            for landmarks, categories, world_landmarks in zip(
+                result.hand_landmarks, result.handedness, world, strict=True
+            )
         ]
 
-    def _to_detection(self, landmarks: list, categories: list, width: int, height: int) -> HandDetection:
+    def _to_detection(
+        self, landmarks: list, categories: list, width: int, height: int, world_landmarks: list | None
+    ) -> HandDetection:
         if len(landmarks) != NUM_LANDMARKS:
             raise RuntimeError(f"MediaPipe gave {len(landmarks)} landmarks, expected {NUM_LANDMARKS}")
         rows = np.array(
@@ -150,8 +156,11 @@ class MediaPipeHandDetector(HandDetector):
             raise RuntimeError(f"MediaPipe returned handedness {label!r}, expected 'Left' or 'Right'")
         if self.config.mirrored:
             label = _OTHER_HAND[label]
+        p_world_m = None
+        if world_landmarks is not None and len(world_landmarks) == NUM_LANDMARKS:
+            p_world_m = np.array([(p.x, p.y, p.z) for p in world_landmarks], dtype=np.float64)
         return HandDetection(uv_px=uv_px, presence=presence, handedness=label, score=float(best.score),
-                             z_rel=rows[:, 2])
+                             z_rel=rows[:, 2], p_world_m=p_world_m)
 
     def close(self) -> None:
         self._landmarker.close()

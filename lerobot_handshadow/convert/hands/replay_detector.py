@@ -11,15 +11,20 @@ JSON (``.json``)::
                             "presence": [p0, ... p20],         #   the top-left pixel
                             "handedness": "Right",             # anatomical, non-mirrored image
                             "score": 0.98,
-                            "z_rel": [z0, ... z20] or null}]}, ...]}
+                            "z_rel": [z0, ... z20] or null,
+                            "p_world_m": [[x, y, z], ... 21 rows] or null}]}, ...]}
 
 NPZ (``.npz``), F frames and N hands in all, hands stored flat:
 
 * ``t_s`` (F,) float64 s, ``index`` (F,) int64 frame indices;
 * ``hand_frame`` (N,) int64: row of ``t_s`` each hand belongs to;
 * ``uv_px`` (N, 21, 2) float64 px, ``presence`` (N, 21) float64, ``handedness`` (N,) str
-  (``"Left"`` / ``"Right"``), ``score`` (N,) float64, ``z_rel`` (N, 21) float64 (NaN if none);
+  (``"Left"`` / ``"Right"``), ``score`` (N,) float64, ``z_rel`` (N, 21) float64 (NaN if none),
+  ``p_world_m`` (N, 21, 3) float64 m (NaN if none);
 * ``format`` / ``version`` as in JSON.
+
+``p_world_m`` (the detector's metric 3-D hand, ``HandDetection.p_world_m``) is optional in both
+formats: files written before it existed load with ``p_world_m = None``.
 
 Lookup: :meth:`ReplayDetector.detect` returns the hands of the stored frame nearest to ``t_s``
 when it lies within half a frame period (the median spacing of the stored ``t_s``), else none.
@@ -49,7 +54,8 @@ def _check_suffix(path: Path) -> str:
 
 
 def _hand_from_arrays(
-    path: Path, where: str, uv_px: object, presence: object, handedness: object, score: object, z_rel: object
+    path: Path, where: str, uv_px: object, presence: object, handedness: object, score: object, z_rel: object,
+    p_world_m: object = None,
 ) -> HandDetection:
     uv = np.asarray(uv_px, dtype=np.float64)
     pres = np.asarray(presence, dtype=np.float64)
@@ -63,7 +69,13 @@ def _hand_from_arrays(
     z = None if z_rel is None else np.asarray(z_rel, dtype=np.float64)
     if z is not None and np.isnan(z).all():
         z = None
-    return HandDetection(uv_px=uv, presence=pres, handedness=str(handedness), score=float(score), z_rel=z)
+    world = None if p_world_m is None else np.asarray(p_world_m, dtype=np.float64)
+    if world is not None and world.shape != (NUM_LANDMARKS, 3):
+        raise ValueError(f"{path}: {where} needs p_world_m ({NUM_LANDMARKS}, 3), got {world.shape}")
+    if world is not None and np.isnan(world).all():
+        world = None
+    return HandDetection(uv_px=uv, presence=pres, handedness=str(handedness), score=float(score), z_rel=z,
+                         p_world_m=world)
 
 
 def save_detections(
@@ -95,6 +107,7 @@ def save_detections(
                         "handedness": d.handedness,
                         "score": float(d.score),
                         "z_rel": None if d.z_rel is None else d.z_rel.tolist(),
+                        "p_world_m": None if d.p_world_m is None else d.p_world_m.tolist(),
                     }
                     for d in hands
                 ],
@@ -117,6 +130,9 @@ def save_detections(
         handedness=np.array([d.handedness for _, d in hands], dtype="<U5"),
         score=np.array([d.score for _, d in hands], dtype=np.float64),
         z_rel=np.array([nan21 if d.z_rel is None else d.z_rel for _, d in hands]).reshape(-1, NUM_LANDMARKS),
+        p_world_m=np.array(
+            [np.full((NUM_LANDMARKS, 3), np.nan) if d.p_world_m is None else d.p_world_m for _, d in hands]
+        ).reshape(-1, NUM_LANDMARKS, 3),
     )
     return path
 
@@ -137,7 +153,7 @@ def load_detections(path: str | Path) -> tuple[np.ndarray, list[list[HandDetecti
             [
                 _hand_from_arrays(
                     path, f"frame {i} hand {k}", h["uv_px"], h["presence"], h["handedness"], h["score"],
-                    h.get("z_rel"),
+                    h.get("z_rel"), h.get("p_world_m"),
                 )
                 for k, h in enumerate(frame["hands"])
             ]
@@ -149,11 +165,12 @@ def load_detections(path: str | Path) -> tuple[np.ndarray, list[list[HandDetecti
                 raise ValueError(f"{path} is not a landmark file: expected a 'format' entry {FORMAT!r}")
             t_s = data["t_s"].astype(np.float64)
             per_frame = [[] for _ in range(len(t_s))]
+            world = data.get("p_world_m", None)
             for k, frame in enumerate(data["hand_frame"]):
                 per_frame[int(frame)].append(
                     _hand_from_arrays(
                         path, f"hand {k}", data["uv_px"][k], data["presence"][k], str(data["handedness"][k]),
-                        data["score"][k], data["z_rel"][k],
+                        data["score"][k], data["z_rel"][k], None if world is None else world[k],
                     )
                 )
     if len(t_s) > 1 and np.any(np.diff(t_s) <= 0.0):

@@ -1,0 +1,87 @@
+"""Configuration of the lifting stage (``lift:`` in the converter's YAML)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from lerobot_handshadow.types import NUM_LANDMARKS
+
+SURFACE_OFFSET_M: tuple[float, ...] = (
+    0.016,  # 0 wrist: half the thickness of the wrist / heel of the hand
+    0.013, 0.013, 0.010, 0.009,  # thumb CMC, MCP, IP, tip
+    0.010, 0.009, 0.008, 0.007,  # index MCP, PIP, DIP, tip
+    0.010, 0.009, 0.008, 0.007,  # middle
+    0.009, 0.008, 0.0075, 0.007,  # ring
+    0.008, 0.0075, 0.007, 0.006,  # little finger
+)
+"""Distance (m) from the skin the depth camera sees to the joint centre a landmark stands for, per
+landmark. Source: adult hand anthropometry, about half the finger breadth at each joint (index
+breadth ≈ 20 mm at the proximal joint, 16–17 mm at the distal one; fingers taper towards the
+little finger) and half the hand's thickness at the knuckles / wrist (≈ 26–33 mm), rounded; they
+are within 1–2 mm of the radii of the built-in sample's rendered hand
+(``hand_render.HandLookConfig.landmark_radius_m``, ``palm_half_thickness_m``) — checked against it,
+not tuned on it. Without them every depth-lifted landmark sits ≈ 1 cm in front of its joint."""
+
+
+@dataclass(frozen=True)
+class LiftConfig:
+    """How pixel landmarks become 3-D landmarks in the camera frame.
+
+    ``fit`` (default): the detector's metric hand (MediaPipe's world landmarks) is fitted to the
+    depth-lifted landmarks (a robust similarity transform, also pulled onto the pixel rays of
+    landmarks without usable depth). A landmark whose depth agrees with the fitted hand within
+    ``consistency_m`` keeps its own depth (+ its surface offset); one that disagrees (occluded by
+    another finger or a held object, on a depth edge, background, hole) takes its depth from the
+    fitted hand, corrected by its consistent neighbours, on its own pixel ray. Every landmark of an
+    accepted hand then has a position. ``depth``: the paper's per-landmark deprojection
+    (``deproject``), unchanged.
+    """
+
+    method: Literal["fit", "depth"] = "fit"
+    surface_offset_m: tuple[float, ...] = SURFACE_OFFSET_M
+    """Per-landmark skin → joint-centre distance along the viewing ray (21 values, m)."""
+    consistency_m: float = 0.015
+    """A landmark's measured depth (+ offset) within this of the fitted hand counts as consistent."""
+    robust_m: float = 0.03
+    """Tukey scale of the fit: a landmark this far (3-D) from the fitted hand has no weight."""
+    ray_weight: float = 0.3
+    """Weight of the pixel-ray constraint of a landmark without consistent depth (1 = as a 3-D point)."""
+    completion_sigma_m: float = 0.03
+    """An inconsistent landmark's depth correction averages its consistent neighbours' residuals,
+    Gaussian-weighted by their distance in the hand shape (σ, m)."""
+    iterations: int = 8
+    """Reweighting iterations of the robust fit."""
+    min_consistent: int = 5
+    """The fit is rejected (no hand this frame) with fewer consistent landmarks than this."""
+    min_depth_landmarks: int = 3
+    """With fewer landmarks with any depth the frame has no depth at the hand (nothing to place)."""
+    scale_range: tuple[float, float] = (0.6, 1.6)
+    """The fitted hand's size relative to the detector's shape must lie in this range (else rejected)."""
+
+    def __post_init__(self) -> None:
+        if self.method not in ("fit", "depth"):
+            raise ValueError(f"LiftConfig.method must be 'fit' or 'depth', got {self.method!r}")
+        offsets = self.surface_offset_m
+        if len(offsets) != NUM_LANDMARKS or any(not 0.0 <= r < 0.05 for r in offsets):
+            raise ValueError(
+                f"LiftConfig.surface_offset_m needs {NUM_LANDMARKS} values in [0, 0.05) m, got "
+                f"{self.surface_offset_m}"
+            )
+        for name in ("consistency_m", "robust_m", "completion_sigma_m"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"LiftConfig.{name} must be > 0 metres, got {getattr(self, name)}")
+        if not 0.0 <= self.ray_weight <= 1.0:
+            raise ValueError(f"LiftConfig.ray_weight must be in [0, 1], got {self.ray_weight}")
+        if self.iterations < 1:
+            raise ValueError(f"LiftConfig.iterations must be >= 1, got {self.iterations}")
+        if not 3 <= self.min_depth_landmarks <= self.min_consistent <= NUM_LANDMARKS:
+            raise ValueError(
+                "LiftConfig needs 3 <= min_depth_landmarks <= min_consistent <= 21, got "
+                f"{self.min_depth_landmarks} and {self.min_consistent}"
+            )
+        lo, hi = self.scale_range
+        if not 0.0 < lo < 1.0 < hi:
+            raise ValueError(
+                f"LiftConfig.scale_range must be (lo, hi) with 0 < lo < 1 < hi, got {self.scale_range}"
+            )
