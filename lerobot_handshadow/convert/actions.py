@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from lerobot_handshadow.convert.config import ConvertConfig
+from lerobot_handshadow.convert.lift import LiftStatus
 from lerobot_handshadow.convert.observe import HandObservations
 from lerobot_handshadow.convert.recording.frame_gate import episode_frames
 from lerobot_handshadow.convert.retarget.filters import smooth
@@ -19,7 +20,7 @@ from lerobot_handshadow.convert.retarget.gaps import bridge_gaps
 from lerobot_handshadow.convert.retarget.gripper import gripper_angles, opening_angles
 from lerobot_handshadow.convert.retarget.hand_pose import gripper_targets_from_landmarks
 from lerobot_handshadow.convert.retarget.joint_smoothing import smooth_joints
-from lerobot_handshadow.convert.retarget.trajectory import Trajectory
+from lerobot_handshadow.convert.retarget.trajectory import FRAME_REASONS, Trajectory
 from lerobot_handshadow.robot.ik import solve_ik_trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain
 from lerobot_handshadow.robot.so101 import ActionUnits, joints_to_action
@@ -57,6 +58,27 @@ def hold_last(q6: np.ndarray, valid: np.ndarray) -> np.ndarray:
     last = np.maximum.accumulate(np.where(valid, np.arange(len(valid)), -1))
     last[last < 0] = idx[0]
     return q6[last]
+
+
+def frame_reasons(
+    obs: HandObservations, target_valid: np.ndarray, degenerate: np.ndarray, below_floor: np.ndarray,
+    reachable: np.ndarray,
+) -> np.ndarray:
+    """(T,) int8 index into :data:`FRAME_REASONS` for every frame (first matching reason wins)."""
+    code = {name: np.int8(k) for k, name in enumerate(FRAME_REASONS)}
+    seen = obs.detected if obs.any_detection is None else obs.any_detection | obs.detected
+    status = obs.lift_status
+    if status is None:
+        status = np.where(obs.hand_accepted, LiftStatus.OK, LiftStatus.NO_DEPTH).astype(np.int8)
+    reason = np.full(len(target_valid), code["landmarks missing"], dtype=np.int8)
+    reason[degenerate] = code["degenerate frame"]
+    reason[obs.detected & (status == LiftStatus.REJECTED)] = code["lift fit rejected"]
+    reason[obs.detected & (status == LiftStatus.NO_DEPTH)] = code["no depth at the hand"]
+    reason[seen & ~obs.detected] = code["rejected by selection"]
+    reason[~seen] = code["no detection"]
+    reached = np.where(reachable, code["target"], code["unreachable"])
+    has = np.where(below_floor, code["below the floor"], reached)
+    return np.where(target_valid, has, reason).astype(np.int8)
 
 
 def retarget(
@@ -97,4 +119,10 @@ def retarget(
         gripper_rad=q6[:, 5],
         action=action,
         keep=keep,
+        lift_status=obs.lift_status,
+        lift_consistent=obs.lift_consistent,
+        lift_residual_m=obs.lift_residual_m,
+        target_path=targets.path,
+        frame_reason=frame_reasons(obs, target_valid, targets.degenerate & ~target_valid, ik.clamped_to_floor,
+                                   ik.reachable),
     )

@@ -8,15 +8,21 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_handshadow.convert.retarget.trajectory import Trajectory
+from lerobot_handshadow.convert.retarget.hand_pose import TARGET_PATHS
+from lerobot_handshadow.convert.retarget.trajectory import FRAME_REASONS, Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain
 from lerobot_handshadow.robot.so101 import MOTORS, JointLimits
 
 SATURATION_MARGIN_RAD = 0.05
 """A joint counts as saturated within this distance of a limit (the paper's definition)."""
-PLOT_MARGINS = {"left": 0.12, "right": 0.985, "bottom": 0.055, "top": 0.985, "hspace": 0.15}
+PLOT_MARGINS = {"left": 0.19, "right": 0.985, "bottom": 0.05, "top": 0.985, "hspace": 0.15}
 """Subplot margins of :func:`plot_episode` (figure fractions): what ``tight_layout`` finds for its
 labels, set directly, which saves drawing the figure twice (0.15–0.3 s per episode)."""
+BONES: tuple[tuple[int, int], ...] = tuple(
+    (0 if k == 0 else base + k - 1, base + k) for base in (1, 5, 9, 13, 17) for k in range(4)
+)
+"""The 20 bones of the MediaPipe hand: wrist → each finger's first joint, then along each finger."""
+BONE_NAMES = tuple(f"{a}-{b}" for a, b in BONES)
 
 
 @dataclass
@@ -43,6 +49,20 @@ class EpisodeQuality:
     """Mean frame-to-frame change of the commanded end-effector position."""
     ee_jitter_deg: float
     """Mean frame-to-frame change of the commanded end-effector orientation."""
+    frames_by_reason: dict[str, int] | None = None
+    """Every frame counted once by :data:`FRAME_REASONS` (why it has no target, or how its target
+    was changed; ``target``: as asked)."""
+    target_paths: dict[str, int] | None = None
+    """Frames with a target by how the hand frame was built (``hand_pose.TARGET_PATHS``)."""
+    bone_length_cv: dict[str, float] | None = None
+    """Coefficient of variation (std / mean) of each bone's 3-D length over the frames with a lifted
+    hand (before smoothing): a real hand's bones do not change, so this measures the lifting's
+    consistency without ground truth."""
+    bone_length_cv_median: float = float("nan")
+    lift_residual_mm_median: float = float("nan")
+    """Median |measured − fitted depth| over the landmarks that agreed with the fitted hand."""
+    lift_consistent_fraction: float = float("nan")
+    """Fraction of the lifted hands' landmarks whose own depth agreed with the fitted hand."""
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -61,6 +81,42 @@ def rotation_angle_rad(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     """Angle of ``R_aᵀ R_b`` for stacks of rotations (..., 3, 3)."""
     cos = (np.einsum("...ij,...ij->...", R_a, R_b) - 1.0) / 2.0
     return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def bone_length_cv(p_m: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """(20,) std / mean of each bone's length over the frames where both its landmarks are ``ok``
+    (``p_m`` (T, 21, 3), ``ok`` (T, 21)); NaN with fewer than 2 frames."""
+    a, b = np.array(BONES).T
+    length = np.linalg.norm(p_m[:, b] - p_m[:, a], axis=2)
+    both = ok[:, a] & ok[:, b] & np.isfinite(length)
+    n = both.sum(axis=0)
+    x = np.where(both, length, 0.0)
+    mean = x.sum(axis=0) / np.maximum(n, 1)
+    var = (np.where(both, length - mean, 0.0) ** 2).sum(axis=0) / np.maximum(n - 1, 1)
+    return np.where(n >= 2, np.sqrt(var) / np.maximum(mean, 1e-12), np.nan)
+
+
+def _lift_checks(traj: Trajectory) -> dict:
+    """The ground-truth-free checks of the lifted landmarks (bone lengths, fit residual)."""
+    ok = traj.hand_accepted[:, None] & np.isfinite(traj.p_cam_m).all(axis=2)
+    cv = bone_length_cv(traj.p_cam_m, ok)
+    out = {
+        "bone_length_cv": dict(zip(BONE_NAMES, map(float, cv), strict=True)),
+        "bone_length_cv_median": float(np.nanmedian(cv)) if np.isfinite(cv).any() else float("nan"),
+    }
+    if traj.lift_consistent is not None and traj.lift_residual_m is not None:
+        cons = traj.lift_consistent & traj.hand_accepted[:, None]
+        res = np.abs(traj.lift_residual_m[cons]) * 1e3
+        out["lift_residual_mm_median"] = float(np.median(res)) if res.size else float("nan")
+        lifted = traj.hand_accepted.sum() * traj.lift_consistent.shape[1]
+        out["lift_consistent_fraction"] = float(cons.sum() / lifted) if lifted else float("nan")
+    return out
+
+
+def _counts(codes: np.ndarray | None, names: tuple[str, ...], where: np.ndarray) -> dict[str, int] | None:
+    if codes is None:
+        return None
+    return {name: int(((codes == k) & where).sum()) for k, name in enumerate(names)}
 
 
 def evaluate_episode(
@@ -101,6 +157,9 @@ def evaluate_episode(
         rms_jerk_smoothed=dict(zip(MOTORS, map(float, rms_jerk(q6, keep & target, fps)), strict=True)),
         ee_jitter_mm=stat(dp_mm, np.mean),
         ee_jitter_deg=stat(dR_deg, np.mean),
+        frames_by_reason=_counts(traj.frame_reason, FRAME_REASONS, np.ones(traj.n_frames, dtype=bool)),
+        target_paths=_counts(traj.target_path, TARGET_PATHS, target),
+        **_lift_checks(traj),
     )
 
 
@@ -122,6 +181,17 @@ def format_table(reports: list[EpisodeQuality]) -> str:
             [f"{r.ee_jitter_mm:.2f} / {r.ee_jitter_deg:.2f}" for r in reports],
         ),
         ("max saturation (%)", [f"{max(r.saturation_pct.values()):.1f}" for r in reports]),
+    ]
+    if all(r.frames_by_reason is not None for r in reports):
+        rows += [(f"frames: {name}", [str(r.frames_by_reason[name]) for r in reports])
+                 for name in FRAME_REASONS]
+    if all(r.target_paths is not None for r in reports):
+        rows.append(("target path tips/wrist/palm", [
+            "/".join(str(r.target_paths[p]) for p in TARGET_PATHS[1:]) for r in reports]))
+    rows += [
+        ("bone-length CV median (%)", [f"{100 * r.bone_length_cv_median:.1f}" for r in reports]),
+        ("lift residual median (mm)", [f"{r.lift_residual_mm_median:.1f}" for r in reports]),
+        ("lift consistent landmarks", [f"{r.lift_consistent_fraction:.1%}" for r in reports]),
     ]
     rows += [
         (
@@ -152,8 +222,8 @@ def plot_episode(traj: Trajectory, fps: float, path: Path) -> None:
     q6_raw = np.rad2deg(np.concatenate([traj.q_ik_rad, traj.gripper_raw_rad[:, None]], axis=1))
     q6 = np.rad2deg(np.concatenate([traj.q_rad, traj.gripper_rad[:, None]], axis=1))
     t = traj.t_s
-    fig, axes = plt.subplots(len(MOTORS), 1, figsize=(9, 11), sharex=True)
-    for k, (ax, name) in enumerate(zip(axes, MOTORS, strict=True)):
+    fig, axes = plt.subplots(len(MOTORS) + 1, 1, figsize=(9, 12.5), sharex=True)
+    for k, (ax, name) in enumerate(zip(axes, MOTORS, strict=False)):
         ax.fill_between(
             t,
             0,
@@ -166,6 +236,13 @@ def plot_episode(traj: Trajectory, fps: float, path: Path) -> None:
         ax.plot(t, q6_raw[:, k], ".", ms=2, color="tab:orange", label="IK per frame")
         ax.plot(np.where(traj.keep, t, np.nan), q6[:, k], color="tab:blue", lw=1.2, label="action")
         ax.set_ylabel(f"{name}\n(deg)")
+    reason_ax = axes[-1]
+    if traj.frame_reason is not None:
+        reason_ax.plot(t, traj.frame_reason, "|", ms=6, color="tab:red")
+    reason_ax.set_yticks(range(len(FRAME_REASONS)), FRAME_REASONS, fontsize=6)
+    reason_ax.set_ylim(-0.5, len(FRAME_REASONS) - 0.5)
+    reason_ax.invert_yaxis()
+    reason_ax.set_ylabel("frame", fontsize=8)
     axes[0].legend(loc="upper right", fontsize=7, ncol=3)
     axes[-1].set_xlabel(f"time (s), {fps:g} fps")
     fig.subplots_adjust(**PLOT_MARGINS)

@@ -8,6 +8,11 @@ Hand frame (paper, REFERENCE §1 step 4), from landmarks in any frame (here the 
   missing: ``d = norm(c − wrist)``;
 * ``e3 = norm(e1 × d)``, ``e2 = e3 × e1`` — ``e2`` is the approach direction (``d`` made ⟂ ``e1``).
 
+Where that frame is degenerate (``|sin(e1, d)| < min_sin_angle``: the finger direction runs along the
+knuckles) and ``degenerate_fallback: palm``, ``d`` is taken in the palm plane instead: from the wrist
+(0) to the middle of the index (5) and little-finger (17) MCPs, so every hand with its knuckles and
+wrist gives a target. :data:`TARGET_PATHS` names the path each frame took (``TargetTrack.path``).
+
 SO-101 ``gripper_frame_link`` (the IK tool frame, official URDF): ``z`` = approach; the moving jaw
 turns about tool ``−y`` and sits on the tool ``−x`` side, so the jaws open along tool ``x``
 (at q = 0: z = base +x, x ≈ base −z, moving jaw on top). The fixed map ``R_HAND_TOOL`` sends
@@ -37,7 +42,11 @@ import numpy as np
 
 from lerobot_handshadow.types import NUM_LANDMARKS
 
-WRIST, THUMB_MCP, THUMB_TIP, INDEX_MCP, INDEX_TIP = 0, 2, 4, 5, 8
+WRIST, THUMB_MCP, THUMB_TIP, INDEX_MCP, INDEX_TIP, PINKY_MCP = 0, 2, 4, 5, 8, 17
+PATH_NONE, PATH_TIPS, PATH_WRIST, PATH_PALM = 0, 1, 2, 3
+TARGET_PATHS = ("none", "tips", "wrist", "palm")
+"""How a frame's ``d`` was built, by ``TargetTrack.path`` value: no target; the paper's MCP → tip
+directions; its wrist → MCP-midpoint fallback (a tip missing); the palm-plane fallback (degenerate)."""
 
 R_HAND_TOOL = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 """Columns: the tool axes x, y, z expressed in the hand frame [e1 e2 e3] (x = e1, y = −e3, z = e2)."""
@@ -59,7 +68,17 @@ class HandPoseConfig:
     min_mcp_distance_m: float = 0.01
     """Thumb/index MCPs closer than this give no target (degenerate detection)."""
     min_sin_angle: float = 0.05
-    """``e1`` and ``d`` closer to parallel than asin(0.05) ≈ 3° give no target."""
+    """``e1`` and ``d`` closer to parallel than asin(0.05) ≈ 3° are degenerate."""
+    degenerate_fallback: Literal["palm", "none"] = "palm"
+    """A degenerate frame takes ``d`` from the palm plane (wrist → index/little-finger MCP midpoint);
+    ``none``: it gives no target (the paper)."""
+
+    def __post_init__(self) -> None:
+        if self.degenerate_fallback not in ("palm", "none"):
+            raise ValueError(
+                f"HandPoseConfig.degenerate_fallback must be 'palm' or 'none', got "
+                f"{self.degenerate_fallback!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -74,6 +93,8 @@ class TargetPose:
     """(3, 3) hand frame [e1 e2 e3]."""
     used_wrist_fallback: bool
     """``d`` came from wrist → centre because a fingertip was missing."""
+    used_palm_fallback: bool = False
+    """``d`` came from the palm plane because the frame was degenerate."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +111,10 @@ class TargetTrack:
     """(T,) bool: ``d`` came from wrist → centre (meaningful where ``valid``)."""
     valid: np.ndarray
     """(T,) bool: the frame has a target."""
+    path: np.ndarray | None = None
+    """(T,) int8 index into :data:`TARGET_PATHS`: how ``d`` was built (0 = no target)."""
+    degenerate: np.ndarray | None = None
+    """(T,) bool: the paper's frame was degenerate (whether or not the palm fallback saved it)."""
 
 
 def hand_tool_rotation(thumb_jaw: Literal["moving", "fixed"] = "moving") -> np.ndarray:
@@ -127,12 +152,13 @@ def _one_hand(p_m: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def hand_frames(
     p_m: np.ndarray, valid: np.ndarray, config: HandPoseConfig = HandPoseConfig()
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The paper's hand frame for every frame of a track, landmarks ``p_m`` (T, 21, 3) in any frame
     with ``valid`` (T, 21) (a non-finite landmark counts as missing).
 
-    Returns ``c`` (T, 3), ``R = [e1 e2 e3]`` (T, 3, 3), ``used_wrist_fallback`` (T,) and ``ok`` (T,):
-    False (and ``c``, ``R`` NaN) where the MCPs are missing or the frame is degenerate.
+    Returns ``c`` (T, 3), ``R = [e1 e2 e3]`` (T, 3, 3), ``used_wrist_fallback`` (T,), ``ok`` (T,):
+    False (and ``c``, ``R`` NaN) where the MCPs are missing or the frame is degenerate (and the palm
+    fallback is off or impossible), ``path`` (T,) int8 (:data:`TARGET_PATHS`) and ``degenerate`` (T,).
     """
     p_m, valid = np.asarray(p_m, dtype=np.float64), np.asarray(valid, dtype=bool)
     if p_m.ndim != 3 or p_m.shape[1:] != (NUM_LANDMARKS, 3) or valid.shape != p_m.shape[:2]:
@@ -149,12 +175,22 @@ def hand_frames(
     d_tips, _ = _unit(u_thumb + u_index)
     d_wrist, _ = _unit(c - p_m[:, WRIST])
     e3, sin_angle = _unit(_cross(e1, np.where(tips[:, None], d_tips, d_wrist)))
+    base_ok = valid[:, THUMB_MCP] & valid[:, INDEX_MCP] & (width >= config.min_mcp_distance_m)
+    ok = base_ok & (tips | valid[:, WRIST])
+    degenerate = ok & ~(sin_angle >= config.min_sin_angle)
+    ok &= sin_angle >= config.min_sin_angle
+    path = np.where(ok, np.where(tips, PATH_TIPS, PATH_WRIST), PATH_NONE).astype(np.int8)
+    if config.degenerate_fallback == "palm":
+        d_palm, _ = _unit(0.5 * (p_m[:, INDEX_MCP] + p_m[:, PINKY_MCP]) - p_m[:, WRIST])
+        e3_palm, sin_palm = _unit(_cross(e1, d_palm))
+        palm = base_ok & ~ok & valid[:, WRIST] & valid[:, PINKY_MCP] & (sin_palm >= config.min_sin_angle)
+        e3 = np.where(palm[:, None], e3_palm, e3)
+        path[palm] = PATH_PALM
+        ok |= palm
     e2 = _cross(e3, e1)
-    ok = valid[:, THUMB_MCP] & valid[:, INDEX_MCP] & (tips | valid[:, WRIST])
-    ok &= (width >= config.min_mcp_distance_m) & (sin_angle >= config.min_sin_angle)
     R = np.stack([e1, e2, e3], axis=2)
     c[~ok], R[~ok] = np.nan, np.nan
-    return c, R, ~tips, ok
+    return c, R, ~tips, ok, path, degenerate
 
 
 def hand_frame(
@@ -162,7 +198,7 @@ def hand_frame(
 ) -> tuple[np.ndarray, np.ndarray, bool] | None:
     """The paper's hand frame from landmarks ``p_m`` (21, 3) in any frame: ``(c, R = [e1 e2 e3],
     used_wrist_fallback)``, or None when the MCPs are missing or the frame is degenerate."""
-    c, R, fallback, ok = hand_frames(*_one_hand(p_m, valid), config)
+    c, R, fallback, ok, _, _ = hand_frames(*_one_hand(p_m, valid), config)
     return (c[0], R[0], bool(fallback[0])) if ok[0] else None
 
 
@@ -172,14 +208,14 @@ def gripper_targets_from_landmarks(
     """Requested ``gripper_frame_link`` pose of every frame of a track (landmarks (T, 21, 3) in the
     base frame, m, with ``valid`` (T, 21)); frames without a target (thumb/index MCP missing,
     degenerate hand) are NaN and not ``valid``."""
-    c, R_base_hand, fallback, ok = hand_frames(p_base_m, valid, config)
+    c, R_base_hand, fallback, ok, path, degenerate = hand_frames(p_base_m, valid, config)
     R_base_tool = R_base_hand @ hand_tool_rotation(config.thumb_jaw)
     T = np.full((len(ok), 4, 4), np.nan)
     T[ok] = np.eye(4)
     T[ok, :3, :3] = R_base_tool[ok]
     T[ok, :3, 3] = c[ok] + R_base_tool[ok] @ np.asarray(config.tool_offset_m, dtype=np.float64)
     return TargetTrack(T_base_tool=T, center_base_m=c, R_base_hand=R_base_hand, used_wrist_fallback=fallback,
-                       valid=ok)
+                       valid=ok, path=path, degenerate=degenerate)
 
 
 def gripper_target_from_landmarks(
@@ -193,4 +229,5 @@ def gripper_target_from_landmarks(
     return TargetPose(
         T_base_tool=track.T_base_tool[0], center_base_m=track.center_base_m[0],
         R_base_hand=track.R_base_hand[0], used_wrist_fallback=bool(track.used_wrist_fallback[0]),
+        used_palm_fallback=bool(track.path[0] == PATH_PALM),
     )

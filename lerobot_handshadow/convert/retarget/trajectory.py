@@ -7,6 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
+FRAME_REASONS = (
+    "target", "no detection", "rejected by selection", "no depth at the hand", "lift fit rejected",
+    "degenerate frame", "landmarks missing", "below the floor", "unreachable",
+)
+"""``Trajectory.frame_reason`` values: the frame had a target as asked; or why it had none (no hand
+detected; detected but not the followed one; too little depth at the hand; the lift's fit rejected;
+the hand frame degenerate; thumb/index knuckles missing); or its target was changed (raised to the
+IK's floor; not reachable, moved to the nearest reachable point)."""
+
 
 @dataclass
 class Trajectory:
@@ -55,15 +64,27 @@ class Trajectory:
     """(T, 6) follower action (``so101_follower`` units)."""
     keep: np.ndarray
     """(T,) bool: frame is written to the episode (leading/trailing frames without a hand trimmed)."""
+    lift_status: np.ndarray | None = None
+    """(T,) int8 ``lift.LiftStatus`` of each frame (None in files written before the lift stage)."""
+    lift_consistent: np.ndarray | None = None
+    """(T, 21) bool: the landmark's measured depth agreed with the fitted hand."""
+    lift_residual_m: np.ndarray | None = None
+    """(T, 21) measured − fitted depth of each landmark centre (m), NaN without depth or fit."""
+    target_path: np.ndarray | None = None
+    """(T,) int8 index into ``hand_pose.TARGET_PATHS`` (how the hand frame was built; 0 = no target)."""
+    frame_reason: np.ndarray | None = None
+    """(T,) int8 index into :data:`FRAME_REASONS`."""
 
     @property
     def n_frames(self) -> int:
         return len(self.t_s)
 
     def save(self, path: Path) -> None:
-        np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in fields(self)})
+        arrays = {f.name: getattr(self, f.name) for f in fields(self)}
+        np.savez_compressed(path, **{k: v for k, v in arrays.items() if v is not None})
 
     @classmethod
     def load(cls, path: Path) -> Trajectory:
+        """Read a saved trajectory; the optional arrays missing from older files are None."""
         with np.load(path) as data:
-            return cls(**{f.name: data[f.name] for f in fields(cls)})
+            return cls(**{f.name: data[f.name] for f in fields(cls) if f.name in data.files})
