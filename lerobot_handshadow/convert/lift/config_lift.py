@@ -8,20 +8,21 @@ from typing import Literal
 from lerobot_handshadow.types import NUM_LANDMARKS
 
 SURFACE_OFFSET_M: tuple[float, ...] = (
-    0.016,  # 0 wrist: half the thickness of the wrist / heel of the hand
-    0.013, 0.013, 0.010, 0.009,  # thumb CMC, MCP, IP, tip
-    0.010, 0.009, 0.008, 0.007,  # index MCP, PIP, DIP, tip
-    0.010, 0.009, 0.008, 0.007,  # middle
-    0.009, 0.008, 0.0075, 0.007,  # ring
-    0.008, 0.0075, 0.007, 0.006,  # little finger
+    0.018,  # 0 wrist: half the wrist's thickness
+    0.015, 0.013, 0.010, 0.008,  # thumb CMC (in the thenar mass), MCP, IP, tip
+    0.013, 0.009, 0.008, 0.007,  # index MCP (half the hand's thickness at the knuckles), PIP, DIP, tip
+    0.013, 0.009, 0.008, 0.007,  # middle
+    0.012, 0.0085, 0.0075, 0.0065,  # ring
+    0.011, 0.008, 0.007, 0.006,  # little finger
 )
 """Distance (m) from the skin the depth camera sees to the joint centre a landmark stands for, per
-landmark. Source: adult hand anthropometry, about half the finger breadth at each joint (index
-breadth ≈ 20 mm at the proximal joint, 16–17 mm at the distal one; fingers taper towards the
-little finger) and half the hand's thickness at the knuckles / wrist (≈ 26–33 mm), rounded; they
-are within 1–2 mm of the radii of the built-in sample's rendered hand
-(``hand_render.HandLookConfig.landmark_radius_m``, ``palm_half_thickness_m``) — checked against it,
-not tuned on it. Without them every depth-lifted landmark sits ≈ 1 cm in front of its joint."""
+landmark. Source: adult hand anthropometry, rounded: half the finger breadth at each finger joint
+(index ≈ 18–20 mm at the proximal joint, ≈ 16 mm at the distal one, tapering towards the little
+finger), half the hand's thickness at the knuckles (≈ 26–30 mm) for the MCPs and half the wrist's
+(≈ 35–40 mm) for the wrist. The built-in sample's rendered hand has the same proportions
+(``hand_render.HandLookConfig``: finger radii 6–10 mm, palm half-thickness 13.5 mm, heel 16 mm);
+on it these values leave a median depth bias of ≤ 4 mm on visible landmarks (``benchmarks/lifting.py``).
+Without them every depth-lifted landmark sits ≈ 1 cm in front of its joint."""
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,10 @@ class LiftConfig:
     """Tukey scale of the fit: a landmark this far (3-D) from the fitted hand has no weight."""
     ray_weight: float = 0.3
     """Weight of the pixel-ray constraint of a landmark without consistent depth (1 = as a 3-D point)."""
-    completion_sigma_m: float = 0.03
+    completion_sigma_m: float = 0.02
     """An inconsistent landmark's depth correction averages its consistent neighbours' residuals,
     Gaussian-weighted by their distance in the hand shape (σ, m)."""
-    iterations: int = 8
+    iterations: int = 5
     """Reweighting iterations of the robust fit."""
     min_consistent: int = 5
     """The fit is rejected (no hand this frame) with fewer consistent landmarks than this."""

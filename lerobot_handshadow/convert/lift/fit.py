@@ -121,9 +121,10 @@ def fit_hands(
     consistent = has_depth & (np.abs(np.nan_to_num(residual, nan=np.inf)) < config.consistency_m)
 
     # Local correction of the shape's depth error from the consistent landmarks near each landmark.
-    gap = W[:, :, None] - W[:, None]
+    sq = np.einsum("bnk,bnk->bn", W, W)
+    dist2 = np.maximum(sq[:, :, None] + sq[:, None] - 2.0 * W @ W.transpose(0, 2, 1), 0.0)
     inv_var = (s / config.completion_sigma_m) ** 2
-    near = np.exp(-0.5 * np.einsum("bijk,bijk->bij", gap, gap) * inv_var[:, None, None])
+    near = np.exp(-0.5 * dist2 * inv_var[:, None, None])
     near = near * consistent[:, None, :]
     total = near.sum(axis=2)
     correction = np.einsum("bij,bj->bi", near, np.where(consistent, residual, 0.0)) / np.maximum(total, 1e-12)

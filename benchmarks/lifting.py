@@ -1,0 +1,214 @@
+"""Hand lifting, old (``lift.method: depth``, the paper's per-landmark deprojection) against new
+(``fit``: MediaPipe's metric hand placed by depth), on this machine, same commands.
+
+1. **Lifting alone** on the rendered sample (ground truth): the true pixels (and, second, MediaPipe's
+   pixels) with the rendered depth; the shape for ``fit`` is MediaPipe's world landmarks of the same
+   frame. 3-D landmark error (median, mm) per landmark group.
+2. **End to end** with the real MediaPipe model (``retarget_recording``, default configuration; old =
+   ``lift.method: depth`` + ``hand_pose.degenerate_fallback: none``): commanded arm joints, tool point
+   and tool orientation against the truth (median over the kept frames).
+3. **Real hand video** with constant-plane depth (``bench_common.video_bag``): valid-target rate,
+   frames by reason, target paths, bone-length CV.
+4. **Cost** of the fit (ms/frame in batches of ``ObserveConfig.align_batch_frames``).
+
+    .venv/bin/python benchmarks/lifting.py [--sample-s 10] [--hard]
+
+``--hard`` adds rendered cases (distance, palm / back / side to the camera, fingers at the camera,
+both camera presets), each a short rendered recording with its truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_common import (
+    BENCH_DIR,
+    machine_info,
+    machine_markdown,
+    markdown_table,
+    sample_bag,
+    video_bag,
+    write_json,
+)
+
+from lerobot_handshadow.convert.config import ConvertConfig
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, sample_depth
+from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
+from lerobot_handshadow.convert.lift import LiftConfig, fit_hands
+from lerobot_handshadow.convert.pipeline import retarget_recording
+from lerobot_handshadow.convert.quality import evaluate_episode, rotation_angle_rad
+from lerobot_handshadow.convert.recording.bag_reader import open_recording
+from lerobot_handshadow.convert.retarget.trajectory import FRAME_REASONS, Trajectory
+from lerobot_handshadow.convert.sample.builtin import SampleTruth, truth_path
+from lerobot_handshadow.robot.kinematics import load_chain
+from lerobot_handshadow.robot.so101 import MOTORS
+
+GROUPS = {
+    "wrist": [0], "thumb MCP": [2], "index MCP": [5], "MCPs (5,9,13,17)": [5, 9, 13, 17],
+    "thumb tip": [4], "index tip": [8], "other tips": [12, 16, 20], "all": list(range(21)),
+}
+
+
+def old_config() -> ConvertConfig:
+    config = ConvertConfig()
+    config.lift = LiftConfig(method="depth")
+    config.hand_pose = dataclasses.replace(config.hand_pose, degenerate_fallback="none")
+    return config
+
+
+def new_config() -> ConvertConfig:
+    return ConvertConfig()
+
+
+def detections(bag: Path) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], object]:
+    """MediaPipe (one hand, VIDEO mode) on every frame: pixels (T, 21, 2), world landmarks (T, 21, 3)
+    (NaN where none), the colour-aligned depth images and the colour intrinsics."""
+    uv, world, depth = [], [], []
+    with open_recording(bag) as rec, MediaPipeHandDetector(MediaPipeDetectorConfig(num_hands=1)) as det:
+        intr = rec.color_intrinsics
+        for frame in rec.iter_frames(with_depth=True, align=True):
+            hands = det.detect(frame.color_rgb, frame.t_s)
+            uv.append(hands[0].uv_px if hands else np.full((21, 2), np.nan))
+            world.append(hands[0].p_world_m if hands else np.full((21, 3), np.nan))
+            depth.append(frame.depth_m)
+    return np.array(uv), np.array(world), depth, intr
+
+
+def lift_errors(p_est: np.ndarray, p_true: np.ndarray) -> dict[str, str]:
+    err = np.linalg.norm(p_est - p_true, axis=2) * 1e3
+    out = {}
+    for name, idx in GROUPS.items():
+        e = err[:, idx]
+        e = e[np.isfinite(e)]
+        out[name] = f"{np.median(e):.1f} / {np.percentile(e, 90):.1f}" if e.size else "—"
+    out["landmarks lifted"] = f"{np.isfinite(err).mean():.1%}"
+    return out
+
+
+def lifting_alone(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
+    uv_mp, world, depth, intr = detections(bag)
+    n = min(len(uv_mp), len(truth.t_s))
+    found = np.isfinite(world[:n]).all(axis=(1, 2))
+    deproject, lift = DeprojectConfig(), LiftConfig()
+    cols = {}
+    for label, uv in (("true pixels", truth.uv_px[:n]), ("MediaPipe pixels", uv_mp[:n])):
+        old = np.full((n, 21, 3), np.nan)
+        z = np.full((n, 21), np.nan)
+        for t in np.flatnonzero(found):
+            old[t] = deproject_landmarks(uv[t], depth[t], intr, deproject).p_cam_m
+            z[t] = sample_depth(uv[t], depth[t], deproject)
+        new = np.full((n, 21, 3), np.nan)
+        new[found] = fit_hands(uv[found], world[:n][found], z[found], intr, lift).p_cam_m
+        cols[f"old, {label}"] = lift_errors(old[found], truth.p_cam_m[:n][found])
+        cols[f"new, {label}"] = lift_errors(new[found], truth.p_cam_m[:n][found])
+    return cols
+
+
+def convert(bag: Path, config: ConvertConfig) -> tuple[Trajectory, float]:
+    with open_recording(bag) as rec:
+        fps = config.fps or rec.color_fps
+        return retarget_recording(rec, config, fps, load_chain(), progress=False), fps
+
+
+def end_to_end(traj: Trajectory, truth: SampleTruth) -> dict[str, str]:
+    chain = load_chain()
+    n = min(traj.n_frames, len(truth.t_s))
+    keep = traj.keep[:n]
+    T_cmd = chain.fk(traj.q_rad[:n][keep])
+    T_true = truth.T_base_tool[:n][keep]
+    q_err = np.abs(np.rad2deg(traj.q_rad[:n][keep] - truth.q_rad[:n][keep]))
+    out = {f"{m} (deg)": f"{np.median(q_err[:, k]):.1f} / {np.percentile(q_err[:, k], 90):.1f}"
+           for k, m in enumerate(MOTORS[:5])}
+    g_err = np.abs(np.rad2deg(traj.gripper_rad[:n][keep] - truth.gripper_rad[:n][keep]))
+    out["gripper (deg)"] = f"{np.median(g_err):.1f} / {np.percentile(g_err, 90):.1f}"
+    pos = np.linalg.norm(T_cmd[:, :3, 3] - T_true[:, :3, 3], axis=1) * 1e3
+    rot = np.rad2deg(rotation_angle_rad(T_cmd[:, :3, :3], T_true[:, :3, :3]))
+    out["tool point (mm)"] = f"{np.median(pos):.1f} / {np.percentile(pos, 90):.1f}"
+    out["tool orientation (deg)"] = f"{np.median(rot):.1f} / {np.percentile(rot, 90):.1f}"
+    tv = traj.target_valid[:n]
+    err3 = np.linalg.norm(traj.p_cam_m[:n] - truth.p_cam_m[:n], axis=2) * 1e3
+    for name in ("thumb tip", "index tip", "wrist"):
+        e = err3[:, GROUPS[name]]
+        out[f"3-D {name} (mm)"] = f"{np.nanmedian(e):.1f}"
+    out["valid-target rate"] = f"{tv.mean():.1%}"
+    return out
+
+
+def video_metrics(traj: Trajectory, fps: float) -> dict[str, str]:
+    report = evaluate_episode(traj, "video", fps, load_chain())
+    out = {
+        "valid-target rate": f"{report.valid_target_rate:.1%}",
+        "frames kept / total": f"{report.frames_kept}/{report.frames_total}",
+        "bone-length CV median": f"{100 * report.bone_length_cv_median:.1f} %",
+        "bone-length CV max": f"{100 * np.nanmax(list(report.bone_length_cv.values())):.1f} %",
+        "lift residual median (mm)": f"{report.lift_residual_mm_median:.1f}",
+        "EE jitter (mm / deg)": f"{report.ee_jitter_mm:.2f} / {report.ee_jitter_deg:.2f}",
+    }
+    if report.target_paths:
+        paths = report.target_paths
+        out["target path tips/wrist/palm"] = "/".join(str(paths[p]) for p in ("tips", "wrist", "palm"))
+    out.update({f"frames: {r}": str(report.frames_by_reason[r]) for r in FRAME_REASONS
+                if report.frames_by_reason[r]})
+    return out
+
+
+def fit_cost(bag: Path, batch: int = 8, repeats: int = 5) -> float:
+    """ms/frame of :func:`fit_hands` on the sample's detections in batches of ``batch`` frames."""
+    uv, world, depth, intr = detections(bag)
+    found = np.flatnonzero(np.isfinite(world).all(axis=(1, 2)))
+    z = np.stack([sample_depth(uv[t], depth[t]) for t in found])
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for k in range(0, len(found), batch):
+            idx = found[k : k + batch]
+            fit_hands(uv[idx], world[idx], z[k : k + batch], intr)
+        best = min(best, (time.perf_counter() - start) / len(found) * 1e3)
+    return best
+
+
+def table(columns: dict[str, dict[str, str]]) -> str:
+    names = list(dict.fromkeys(k for col in columns.values() for k in col))
+    return markdown_table(["", *columns], [[k, *[col.get(k, "") for col in columns.values()]] for k in names])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sample-s", type=float, default=10.0)
+    parser.add_argument("--hard", action="store_true", help="also the harder rendered cases")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    bag = sample_bag(args.sample_s)
+    truth = SampleTruth.load(truth_path(bag))
+    out: dict[str, dict] = {}
+    print(machine_markdown(machine_info()))
+    print(f"\n### 1. Lifting alone, rendered {args.sample_s:g} s sample (3-D error median / p90, mm)\n")
+    out["lifting_alone"] = lifting_alone(bag, truth)
+    print(table(out["lifting_alone"]))
+    print("\n### 2. End to end, real MediaPipe model, rendered sample (error median / p90 vs truth)\n")
+    out["end_to_end"] = {name: end_to_end(convert(bag, cfg())[0], truth)
+                         for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config))}
+    print(table(out["end_to_end"]))
+    print("\n### 3. Real hand video, constant-plane depth\n")
+    vbag = video_bag()
+    out["video"] = {name: video_metrics(*convert(vbag, cfg()))
+                    for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config))}
+    print(table(out["video"]))
+    cost = fit_cost(bag)
+    out["fit_ms_per_frame"] = cost
+    print(f"\n### 4. Cost: fit_hands {cost:.3f} ms/frame (batches of 8, best of 5)")
+    if args.hard:
+        from lifting_hard import hard_cases
+
+        out["hard"] = hard_cases(lambda b: convert(b, old_config())[0], lambda b: convert(b, new_config())[0],
+                                 end_to_end, lifting_alone, BENCH_DIR)
+    print(f"\nwritten {write_json('lifting', out)}")
+
+
+if __name__ == "__main__":
+    main()
