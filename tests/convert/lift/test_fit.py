@@ -1,0 +1,120 @@
+"""The lift stage's fit against rendered ground truth: a rendered hand (``hand_render``), its true
+pixels, and as the detector's shape the true hand moved, turned, resized and perturbed the way
+MediaPipe's world landmarks are (their own frame and scale, a few millimetres of shape error)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, sample_depth
+from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus, fit_hands
+from lerobot_handshadow.convert.sample.builtin import (
+    SampleConfig,
+    render_sample_frames,
+    sample_scene,
+    sample_truth,
+)
+from lerobot_handshadow.convert.sample.hand_render import Box, HandRenderer
+from lerobot_handshadow.types import RigidTransform
+
+INDEX_TIP = 8
+
+
+def _rotation(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _detector_shape(p_cam_m: np.ndarray, rng: np.random.Generator, noise_m: float = 0.003) -> np.ndarray:
+    """(B, 21, 3) shapes in arbitrary frames: centred, rotated, scaled by 0.9, with shape noise."""
+    out = []
+    for p in p_cam_m:
+        shape = (p - p.mean(axis=0)) @ _rotation(rng).T * 0.9
+        out.append(shape + rng.normal(scale=noise_m, size=shape.shape))
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    """Five rendered frames of the sample motion (the block held in two of them) and their truth."""
+    config = SampleConfig(duration_s=0.4, fps=10.0)
+    truth = sample_truth(config)
+    frames = list(render_sample_frames(config, truth))
+    return config, truth, frames
+
+
+def _lift(config, truth, depths, shapes, lift: LiftConfig | None = None):
+    intr = config.intrinsics
+    z = np.stack([sample_depth(truth.uv_px[k], d) for k, d in enumerate(depths)])
+    fitted = fit_hands(truth.uv_px, shapes, z, intr, lift or LiftConfig())
+    old = np.stack([deproject_landmarks(truth.uv_px[k], d, intr, DeprojectConfig()).p_cam_m
+                    for k, d in enumerate(depths)])
+    return fitted, old
+
+
+def test_fit_places_the_hand_on_its_joints_not_on_its_skin(rendered) -> None:
+    """Measured: median 3-D error 2.9 mm for the fit against 12.1 mm for the per-landmark deprojection
+    (which sees the skin, ≈ 1 cm in front of the joints); bound 6 mm (2×), and the fit must beat it 2×."""
+    config, truth, frames = rendered
+    shapes = _detector_shape(truth.p_cam_m, np.random.default_rng(0))
+    fitted, old = _lift(config, truth, [f.depth_m for f in frames], shapes)
+    assert (fitted.status == LiftStatus.OK).all()
+    err_new = np.linalg.norm(fitted.p_cam_m - truth.p_cam_m, axis=2) * 1e3
+    err_old = np.linalg.norm(old - truth.p_cam_m, axis=2) * 1e3
+    print(f"median error fit {np.median(err_new):.1f} mm, depth {np.nanmedian(err_old):.1f} mm")
+    assert np.median(err_new) <= 6.0
+    assert np.median(err_new) * 2.0 <= np.nanmedian(err_old)
+    np.testing.assert_allclose(fitted.scale, 1 / 0.9, rtol=0.1)
+
+
+def test_an_occluded_fingertip_is_flagged_and_placed_by_the_shape(rendered) -> None:
+    """A box 4 cm in front of the index tip: its depth reads the box; the fit flags the tip and
+    puts it on its pixel ray at the hand's depth. Measured: 4.4 mm error against 52 mm for the
+    deprojection; bounds 10 mm and 30 mm."""
+    config, truth, _ = rendered
+    k = 0
+    tip = truth.p_cam_m[k, INDEX_TIP]
+    box = Box(tip - 0.04 * tip / np.linalg.norm(tip), np.eye(3), np.full(3, 0.012))
+    T_cam_base = RigidTransform(truth.T_base_cam[:3, :3], truth.T_base_cam[:3, 3]).inverse()
+    renderer = HandRenderer(config.intrinsics, config.render, sample_scene(config, T_cam_base))
+    depth = renderer.render(truth.p_cam_m[k], (box,)).depth_m
+    shapes = _detector_shape(truth.p_cam_m[k : k + 1], np.random.default_rng(1))
+    one = replace(truth, uv_px=truth.uv_px[k : k + 1], p_cam_m=truth.p_cam_m[k : k + 1])
+    fitted, old = _lift(config, one, [depth], shapes)
+    assert fitted.status[0] == LiftStatus.OK
+    assert not fitted.consistent[0, INDEX_TIP] and fitted.residual_m[0, INDEX_TIP] < -0.02
+    err_new = np.linalg.norm(fitted.p_cam_m[0, INDEX_TIP] - tip) * 1e3
+    err_old = np.linalg.norm(old[0, INDEX_TIP] - tip) * 1e3
+    print(f"index tip error fit {err_new:.1f} mm, depth {err_old:.1f} mm")
+    assert err_new <= 10.0 and err_old >= 30.0
+    assert fitted.consistent[0].sum() >= 15  # the rest of the hand stays as measured
+
+
+def test_no_depth_implausible_size_and_missing_shape_are_told_apart(rendered) -> None:
+    config, truth, frames = rendered
+    shapes = _detector_shape(truth.p_cam_m[:3], np.random.default_rng(2))
+    depths = [frames[0].depth_m, np.zeros_like(frames[1].depth_m), frames[2].depth_m]
+    shapes[2] *= 3.0  # a shape three times the hand's size cannot fit
+    shapes = np.concatenate([shapes, np.full((1, 21, 3), np.nan)])
+    one = replace(truth, uv_px=truth.uv_px[:4], p_cam_m=truth.p_cam_m[:4])
+    fitted, _ = _lift(config, one, [*depths, frames[3].depth_m], shapes)
+    expected = [LiftStatus.OK, LiftStatus.NO_DEPTH, LiftStatus.REJECTED, LiftStatus.NO_SHAPE]
+    assert list(fitted.status) == expected
+    assert np.isnan(fitted.p_cam_m[1:]).all() and np.isfinite(fitted.p_cam_m[0]).all()
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "words"),
+    [("method", "mesh", "'fit' or 'depth'"), ("consistency_m", 0.0, "consistency_m"),
+     ("surface_offset_m", (0.01,) * 20, "21 values"), ("scale_range", (1.2, 2.0), "0 < lo < 1 < hi"),
+     ("min_consistent", 2, "min_depth_landmarks <= min_consistent")],
+)
+def test_config_errors_name_the_key(field: str, value: object, words: str) -> None:
+    with pytest.raises(ValueError, match=words):
+        LiftConfig(**{field: value})
