@@ -2,7 +2,7 @@
 
 Takes RGB uint8 images with their times ``t_s``; gives per frame
 :class:`~lerobot_handshadow.types.HandDetection` (``uv_px`` (21, 2) colour pixels, MediaPipe's
-metric ``world_m`` (21, 3), handedness, score) and the one hand to follow.
+metric ``p_world_m`` (21, 3), handedness, score) and the one hand to follow.
 
 Modules: :mod:`.detector` (the ``HandDetector`` interface), :mod:`.mediapipe_detector` with
 :mod:`.hand_model` (the model bundle), :mod:`.replay_detector` (landmark files),

@@ -24,6 +24,7 @@ def _hand(rng: np.random.Generator, label: str, with_z: bool) -> HandDetection:
         handedness=label,
         score=float(rng.uniform(0.5, 1)),
         z_rel=rng.normal(0, 0.05, 21) if with_z else None,
+        p_world_m=rng.normal(0, 0.04, (21, 3)) if with_z else None,
     )
 
 
@@ -51,6 +52,9 @@ def _assert_same(a: list[list[HandDetection]], b: list[list[HandDetection]]) -> 
             assert (ha.z_rel is None) == (hb.z_rel is None)
             if ha.z_rel is not None:
                 np.testing.assert_array_equal(ha.z_rel, hb.z_rel)
+            assert (ha.p_world_m is None) == (hb.p_world_m is None)
+            if ha.p_world_m is not None:
+                np.testing.assert_array_equal(ha.p_world_m, hb.p_world_m)
 
 
 @pytest.mark.parametrize("suffix", [".json", ".npz"])
@@ -70,7 +74,28 @@ def test_json_follows_the_documented_schema(tmp_path: Path) -> None:
     assert frame["index"] == 2 and frame["t_s"] == pytest.approx(2 / FPS)
     assert [h["handedness"] for h in frame["hands"]] == ["Right", "Left"]
     assert np.array(frame["hands"][0]["uv_px"]).shape == (21, 2)
-    assert frame["hands"][0]["z_rel"] is None
+    assert frame["hands"][0]["z_rel"] is None and frame["hands"][0]["p_world_m"] is None
+    assert np.array(frame["hands"][1]["p_world_m"]).shape == (21, 3)
+
+
+@pytest.mark.parametrize("suffix", [".json", ".npz"])
+def test_files_written_before_world_landmarks_still_load(tmp_path: Path, suffix: str) -> None:
+    """A landmark file without ``p_world_m`` (written before it existed) loads with None."""
+    t_s, frames = _recording()
+    path = save_detections(tmp_path / f"rec{suffix}", t_s, frames)
+    if suffix == ".json":
+        data = json.loads(path.read_text())
+        for frame in data["frames"]:
+            for hand in frame["hands"]:
+                del hand["p_world_m"]
+        path.write_text(json.dumps(data))
+    else:
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in data.files if k != "p_world_m"}
+        np.savez_compressed(path, **arrays)
+    _, loaded = load_detections(path)
+    assert all(h.p_world_m is None for f in loaded for h in f)
+    np.testing.assert_array_equal(loaded[0][0].uv_px, frames[0][0].uv_px)
 
 
 def test_lookup_is_nearest_frame_within_half_a_frame(tmp_path: Path) -> None:

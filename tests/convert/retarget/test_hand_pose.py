@@ -120,6 +120,31 @@ def test_fallbacks_and_rejections() -> None:
         gripper_target_from_landmarks(p[:20], ALL[:20])
 
 
+def test_a_degenerate_frame_takes_the_palm_plane_and_the_paper_setting_drops_it() -> None:
+    """Fingertip directions along the knuckle line (e1 ∥ d): the paper's frame is degenerate; the
+    palm fallback builds d from wrist → index/little MCP midpoint, so e3 ⟂ that and ⟂ e1."""
+    p = anatomical_hand(0.5)
+    e1 = (p[5] - p[2]) / np.linalg.norm(p[5] - p[2])
+    p[4], p[8] = p[2] + 0.05 * e1, p[5] + 0.06 * e1
+    track = gripper_targets_from_landmarks(p[None], ALL[None])
+    assert track.valid[0] and track.degenerate[0] and track.path[0] == 3
+    d_palm = 0.5 * (p[5] + p[17]) - p[0]
+    e3 = track.R_base_hand[0][:, 2]
+    assert abs(e3 @ d_palm) < 1e-9 and abs(e3 @ e1) < 1e-9
+    target = gripper_target_from_landmarks(p, ALL)
+    assert target is not None and target.used_palm_fallback
+    paper = HandPoseConfig(degenerate_fallback="none")
+    assert gripper_target_from_landmarks(p, ALL, paper) is None
+    assert gripper_targets_from_landmarks(p[None], ALL[None], paper).path[0] == 0
+    no_pinky = ALL.copy()
+    no_pinky[17] = False
+    assert gripper_target_from_landmarks(p, no_pinky) is None  # the palm plane needs the little MCP
+    regular = gripper_targets_from_landmarks(anatomical_hand(0.5)[None], ALL[None])
+    assert regular.path[0] == 1 and not regular.degenerate[0]
+    with pytest.raises(ValueError, match="degenerate_fallback"):
+        HandPoseConfig(degenerate_fallback="wrist")
+
+
 def test_a_whole_track_at_once_equals_frame_by_frame() -> None:
     """The converter's batched targets: every frame as the per-frame function gives it (bit for bit),
     with the fallbacks and rejections mixed in one track; a non-finite landmark counts as missing."""
