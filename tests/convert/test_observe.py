@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks
-from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
+from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector, load_detections, save_detections
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig, HandSelector
+from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus
 from lerobot_handshadow.convert.observe import ObserveConfig, observe_hand
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
 
@@ -74,3 +77,53 @@ def test_frames_aligned_in_batches_give_the_frame_by_frame_result_and_callbacks_
     for name in ("t_s", "uv_px", "detected", "p_cam_m", "landmark_valid", "hand_accepted"):
         np.testing.assert_array_equal(getattr(five, name), getattr(one, name), err_msg=name)
     assert calls == [(k, bool(ok)) for k, ok in enumerate(one.hand_accepted)]
+
+
+def _with_world_landmarks(converted_dataset, path):
+    """The fixture's replay file with each hand's true shape as its metric hand (centred, turned)."""
+    t_s, frames = load_detections(converted_dataset.landmarks)
+    truth = converted_dataset.truth
+    c, s = np.cos(0.4), np.sin(0.4)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    out = []
+    for k, hands in enumerate(frames):
+        shape = (truth.p_cam_m[k] - truth.p_cam_m[k].mean(axis=0)) @ turn.T
+        out.append([dataclasses.replace(h, p_world_m=shape) for h in hands])
+    return save_detections(path, t_s, out)
+
+
+def _observe_with(bag, landmarks, fps, lift):
+    with open_recording(bag) as recording:
+        return observe_hand(recording, ReplayDetector(landmarks), HandSelector(HandSelectionConfig()),
+                            DeprojectConfig(), fps, progress=False, lift=lift)
+
+
+def test_lift_depth_is_the_paper_path_whatever_the_detector_gives(converted_dataset, tmp_path) -> None:
+    """``lift.method: depth`` ignores the metric hand: bit for bit the per-landmark deprojection of
+    a landmark file without one (which the default ``fit`` also falls back to)."""
+    world = _with_world_landmarks(converted_dataset, tmp_path / "world.npz")
+    bag, fps = converted_dataset.bag, converted_dataset.fps
+    depth = _observe_with(bag, world, fps, LiftConfig(method="depth"))
+    plain = _observe_with(bag, converted_dataset.landmarks, fps, LiftConfig(method="depth"))
+    fallback = _observe_with(bag, converted_dataset.landmarks, fps, LiftConfig())
+    for name in ("p_cam_m", "landmark_valid", "hand_accepted", "uv_px", "detected"):
+        np.testing.assert_array_equal(getattr(depth, name), getattr(plain, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(fallback, name), getattr(plain, name), err_msg=name)
+    assert (fallback.lift_status[fallback.detected] == LiftStatus.NO_SHAPE).all()
+    assert (depth.lift_status[depth.detected] == LiftStatus.OK).all()
+
+
+def test_lift_fit_in_pass_one_places_the_shape_on_the_depth(converted_dataset, tmp_path) -> None:
+    """The fixture's depth is each landmark's own centre depth on a disc (no skin), so with zero
+    surface offsets the fit must reproduce the truth closely: measured median 0.3 mm (bound 2 mm);
+    every landmark consistent, every detected frame accepted, the frames without a hand NO_HAND."""
+    world = _with_world_landmarks(converted_dataset, tmp_path / "world.json")
+    obs = _observe_with(converted_dataset.bag, world, converted_dataset.fps,
+                        LiftConfig(surface_offset_m=(0.0,) * 21))
+    det = obs.detected
+    assert obs.hand_accepted[det].all() and (obs.lift_status[det] == LiftStatus.OK).all()
+    assert (obs.lift_status[~det] == LiftStatus.NO_HAND).all() and not obs.any_detection[~det].any()
+    error_mm = np.linalg.norm(obs.p_cam_m[det] - converted_dataset.truth.p_cam_m[det], axis=-1) * 1e3
+    print(f"median {np.median(error_mm):.2f} mm, consistent {obs.lift_consistent[det].mean():.1%}")
+    assert np.median(error_mm) < 2.0
+    assert obs.lift_consistent[det].mean() > 0.9 and obs.landmark_valid[det].all()
