@@ -8,6 +8,7 @@
 #   selection         lerobot_handshadow/convert/hands/tracking.py (which hand, swap correction)
 #   observe           lerobot_handshadow/convert/observe.py (parallel detectors)
 #   deproject         lerobot_handshadow/convert/depth/deproject.py
+#   lift              lerobot_handshadow/convert/lift/config_lift.py (pixels + depth → 3-D landmarks)
 #   landmark_smoothing / gaps   lerobot_handshadow/convert/retarget/filters.py, gaps.py (3-D, camera frame)
 #   hand_pose         lerobot_handshadow/convert/retarget/hand_pose.py (hand frame → gripper_frame_link)
 #   ik                lerobot_handshadow/robot/ik.py
@@ -53,6 +54,9 @@ gripper:
   offset_rad: -0.175
   phi_max_rad: 1.5707963267948966
 hand_pose:
+  # palm: a degenerate paper frame (|sin(e1, d)| < min_sin_angle) takes d from the palm plane
+  # (wrist → index/little-finger MCP midpoint); none: such a frame has no target (the paper).
+  degenerate_fallback: palm
   min_mcp_distance_m: 0.01
   min_sin_angle: 0.05
   thumb_jaw: moving
@@ -107,6 +111,48 @@ landmark_smoothing:
   one_euro_beta: 0.05
   one_euro_d_cutoff_hz: 1.0
   one_euro_min_cutoff_hz: 1.0
+lift:
+  # fit (default): MediaPipe's metric hand (world landmarks) fitted to the depth-lifted landmarks
+  # (robust similarity, pixel rays for landmarks without usable depth); a landmark whose depth
+  # disagrees with the fitted hand by more than consistency_m (occluded, depth edge, background)
+  # is flagged and takes the hand's depth on its own pixel ray. depth: the paper's per-landmark
+  # deprojection (deproject: section), bit for bit as before.
+  completion_sigma_m: 0.02
+  consistency_m: 0.015
+  iterations: 5
+  method: fit
+  min_consistent: 5
+  min_depth_landmarks: 3
+  ray_weight: 0.3
+  robust_m: 0.03
+  scale_range:
+  - 0.6
+  - 1.6
+  # skin → joint centre along the ray, per landmark 0..20 (wrist; thumb CMC, MCP, IP, tip; index,
+  # middle, ring, little MCP, PIP, DIP, tip): half the finger / knuckle / wrist thickness of an
+  # adult hand (sources in config_lift.py).
+  surface_offset_m:
+  - 0.018
+  - 0.015
+  - 0.013
+  - 0.01
+  - 0.008
+  - 0.013
+  - 0.009
+  - 0.008
+  - 0.007
+  - 0.013
+  - 0.009
+  - 0.008
+  - 0.007
+  - 0.012
+  - 0.0085
+  - 0.0075
+  - 0.0065
+  - 0.011
+  - 0.008
+  - 0.007
+  - 0.006
 observe:
   align_batch_frames: 8
   backoff_max_chunks: 16
