@@ -11,7 +11,7 @@
    frames by reason, target paths, bone-length CV.
 4. **Cost** of the fit (ms/frame in batches of ``ObserveConfig.align_batch_frames``).
 
-    .venv/bin/python benchmarks/lifting.py [--sample-s 10] [--hard]
+    .venv/bin/python benchmarks/lifting.py [--sample-s 10] [--hard | --hard-only]
 
 ``--hard`` adds rendered cases (distance, palm / back / side to the camera, fingers at the camera,
 both camera presets), each a short rendered recording with its truth.
@@ -36,15 +36,23 @@ from bench_common import (
     write_json,
 )
 
+from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig, camera_to_base
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, sample_depth
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
 from lerobot_handshadow.convert.lift import LiftConfig, fit_hands
-from lerobot_handshadow.convert.pipeline import retarget_recording
+from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
 from lerobot_handshadow.convert.quality import evaluate_episode, rotation_angle_rad
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
 from lerobot_handshadow.convert.retarget.trajectory import FRAME_REASONS, Trajectory
-from lerobot_handshadow.convert.sample.builtin import SampleTruth, truth_path
+from lerobot_handshadow.convert.sample.builtin import (
+    DEFAULT_WAYPOINTS,
+    SampleConfig,
+    SampleTruth,
+    Waypoint,
+    truth_path,
+    write_sample_recording,
+)
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import MOTORS
 
@@ -157,19 +165,77 @@ def video_metrics(traj: Trajectory, fps: float) -> dict[str, str]:
     return out
 
 
-def fit_cost(bag: Path, batch: int = 8, repeats: int = 5) -> float:
-    """ms/frame of :func:`fit_hands` on the sample's detections in batches of ``batch`` frames."""
+def fit_cost(bag: Path, batch: int = 8, repeats: int = 5) -> tuple[float, float]:
+    """Process CPU and wall ms/frame (best of ``repeats``) of :func:`fit_hands` on the sample's
+    detections in batches of ``batch`` frames. On this shared 2-core VM other tenants inflate the
+    wall time; the CPU time is the stage's own cost."""
     uv, world, depth, intr = detections(bag)
     found = np.flatnonzero(np.isfinite(world).all(axis=(1, 2)))
     z = np.stack([sample_depth(uv[t], depth[t]) for t in found])
-    best = np.inf
+    cpu, wall = np.inf, np.inf
     for _ in range(repeats):
-        start = time.perf_counter()
+        cpu0, wall0 = time.process_time(), time.perf_counter()
         for k in range(0, len(found), batch):
             idx = found[k : k + batch]
             fit_hands(uv[idx], world[idx], z[k : k + batch], intr)
-        best = min(best, (time.perf_counter() - start) / len(found) * 1e3)
-    return best
+        cpu = min(cpu, (time.process_time() - cpu0) / len(found) * 1e3)
+        wall = min(wall, (time.perf_counter() - wall0) / len(found) * 1e3)
+    return cpu, wall
+
+
+def _camera_moved(distance_m: float) -> CameraPoseConfig:
+    """The paper stand moved ``distance_m`` along its optical axis (positive: towards the hand)."""
+    T = camera_to_base(CameraPoseConfig()).matrix.copy()
+    T[:3, 3] += distance_m * T[:3, 2]
+    return CameraPoseConfig(preset=None, matrix=tuple(map(tuple, T)))
+
+
+def _rolled(delta_rad: float) -> tuple[Waypoint, ...]:
+    return tuple(dataclasses.replace(w, q_rad=(*w.q_rad[:4], w.q_rad[4] + delta_rad))
+                 for w in DEFAULT_WAYPOINTS)
+
+
+HARD_CASES: dict[str, dict] = {
+    "back to camera, 0.5 m (default)": {},
+    "palm to camera": {"waypoints": _rolled(np.pi)},
+    "side to camera": {"waypoints": _rolled(np.pi / 2)},
+    "near, ≈ 0.3 m": {"camera": _camera_moved(0.2)},
+    "far, ≈ 0.8 m": {"camera": _camera_moved(-0.3)},
+    "example_lookat camera": {"camera": CameraPoseConfig(preset="example_lookat")},
+}
+"""Rendered variants of the sample (2 s at 15 fps, the block held mid-way), each with its truth."""
+
+
+def hard_cases() -> dict[str, dict[str, dict[str, str]]]:
+    out = {}
+    rows = []
+    for name, change in HARD_CASES.items():
+        path = BENCH_DIR / f"hard_{list(HARD_CASES).index(name)}.bag"
+        config = SampleConfig(duration_s=2.0, fps=15.0, **change)
+        if not (path.is_file() and truth_path(path).is_file()):
+            write_sample_recording(path, config, overwrite=True)
+        truth = SampleTruth.load(truth_path(path))
+        case = {}
+        for label, cfg in (("old", old_config), ("new", new_config)):
+            try:
+                case[label] = end_to_end(convert(path, cfg())[0], truth)
+            except ConversionError as err:
+                case[label] = {"error": str(err)}
+        out[name] = case
+        for label in ("old", "new"):
+            r = case[label]
+            if "error" in r:
+                rows.append([name, label, r["error"][:60], "", "", "", "", ""])
+                continue
+            joints = {m: float(r[f"{m} (deg)"].split(" / ")[0]) for m in MOTORS[:5]}
+            worst = max(joints, key=joints.get)
+            rows.append([name, label, r["valid-target rate"], r["3-D thumb tip (mm)"], r["3-D wrist (mm)"],
+                         r["tool point (mm)"], r["tool orientation (deg)"], f"{joints[worst]:.1f} ({worst})"])
+    print("\n### 5. Harder rendered cases, end to end (median / p90)\n")
+    header = ["case", "lift", "valid-target", "3-D thumb tip (mm)", "3-D wrist (mm)", "tool point (mm)",
+              "tool orient. (deg)", "worst joint median (deg)"]
+    print(markdown_table(header, rows))
+    return out
 
 
 def table(columns: dict[str, dict[str, str]]) -> str:
@@ -181,8 +247,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sample-s", type=float, default=10.0)
     parser.add_argument("--hard", action="store_true", help="also the harder rendered cases")
+    parser.add_argument("--hard-only", action="store_true", help="only the harder rendered cases")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
+    if args.hard_only:
+        print(machine_markdown(machine_info()))
+        print(f"\nwritten {write_json('lifting_hard', {'hard': hard_cases()})}")
+        return
     bag = sample_bag(args.sample_s)
     truth = SampleTruth.load(truth_path(bag))
     out: dict[str, dict] = {}
@@ -199,14 +270,11 @@ def main() -> None:
     out["video"] = {name: video_metrics(*convert(vbag, cfg()))
                     for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config))}
     print(table(out["video"]))
-    cost = fit_cost(bag)
-    out["fit_ms_per_frame"] = cost
-    print(f"\n### 4. Cost: fit_hands {cost:.3f} ms/frame (batches of 8, best of 5)")
+    cpu, wall = fit_cost(bag)
+    out["fit_ms_per_frame"] = {"cpu": cpu, "wall": wall}
+    print(f"\n### 4. Cost: fit_hands {cpu:.3f} ms/frame CPU, {wall:.3f} ms wall (batches of 8, best of 5)")
     if args.hard:
-        from lifting_hard import hard_cases
-
-        out["hard"] = hard_cases(lambda b: convert(b, old_config())[0], lambda b: convert(b, new_config())[0],
-                                 end_to_end, lifting_alone, BENCH_DIR)
+        out["hard"] = hard_cases()
     print(f"\nwritten {write_json('lifting', out)}")
 
 
