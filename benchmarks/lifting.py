@@ -114,7 +114,25 @@ def lifting_alone(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
         new[found] = fit_hands(uv[found], world[:n][found], z[found], intr, lift).p_cam_m
         cols[f"old, {label}"] = lift_errors(old[found], truth.p_cam_m[:n][found])
         cols[f"new, {label}"] = lift_errors(new[found], truth.p_cam_m[:n][found])
+        if label == "true pixels":
+            shape = np.full((n, 21, 3), np.nan)
+            shape[found] = perturbed_true_shape(truth.p_cam_m[:n][found], np.random.default_rng(0))
+            fitted = fit_hands(uv[found], shape[found], z[found], intr, lift).p_cam_m
+            cols["new, true pixels, true shape ± 3 mm"] = lift_errors(fitted, truth.p_cam_m[:n][found])
     return cols
+
+
+def perturbed_true_shape(p_cam_m: np.ndarray, rng: np.random.Generator, noise_m: float = 0.003) -> np.ndarray:
+    """(B, 21, 3) the true hands as a detector's shape would come: centred, in a random frame,
+    scaled by 0.9, with ``noise_m`` of independent shape error per coordinate — the fit's error
+    without MediaPipe's shape error."""
+    out = []
+    for p in p_cam_m:
+        q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+        q = q * np.sign(np.diag(r))
+        q = q if np.linalg.det(q) > 0 else -q
+        out.append((p - p.mean(axis=0)) @ q.T * 0.9 + rng.normal(scale=noise_m, size=p.shape))
+    return np.array(out)
 
 
 def convert(bag: Path, config: ConvertConfig) -> tuple[Trajectory, float]:
