@@ -1,7 +1,9 @@
 """Pass 1 over a recording: detect the followed hand and lift its landmarks to 3-D (camera frame).
 
 Streaming: frames are decoded in one background thread and detected in another, while this
-thread selects the hand of each frame, then aligns and deprojects a few frames at a time; only
+thread selects the hand of each frame, then aligns depth and lifts the landmarks (``lift``: the
+detector's metric hand fitted to the depth, or the paper's per-landmark deprojection) a few frames
+at a time; only
 per-frame landmark arrays are kept (≈ 1 kB/frame), so memory stays flat in recording length. Depth
 is aligned to the colour image only in the landmark windows the deprojection reads, for
 ``ObserveConfig.align_batch_frames`` frames in one call (``DepthAligner.align_window_stacks``).
