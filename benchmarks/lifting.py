@@ -234,9 +234,11 @@ def hard_cases() -> dict[str, dict[str, dict[str, str]]]:
             write_sample_recording(path, config, overwrite=True)
         truth = SampleTruth.load(truth_path(path))
         case = {}
-        for label, cfg in (("old", old_config), ("new", new_config)):
+        for label, make in (("old", old_config), ("new", new_config)):
+            cfg = make()
+            cfg.camera = config.camera  # the converter is told the camera pose the case was rendered with
             try:
-                case[label] = end_to_end(convert(path, cfg())[0], truth)
+                case[label] = end_to_end(convert(path, cfg)[0], truth)
             except ConversionError as err:
                 case[label] = {"error": str(err)}
         out[name] = case
