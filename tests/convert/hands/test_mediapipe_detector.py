@@ -50,6 +50,11 @@ def test_thumbs_up_landmarks_match_mediapipe_reference(
     assert np.abs(norm - expected_norm).max() < 0.02
     assert hand.presence.shape == (21,) and np.all((hand.presence >= 0) & (hand.presence <= 1))
     assert hand.z_rel is not None and hand.z_rel.shape == (21,)
+    # The metric hand (world landmarks): metres, centred near the hand, an adult palm's size
+    # (wrist → middle MCP ≈ 8–10 cm; MediaPipe's shape is independent of the image size).
+    assert hand.p_world_m is not None and hand.p_world_m.shape == (21, 3)
+    assert np.linalg.norm(hand.p_world_m.mean(axis=0)) < 0.05
+    assert 0.06 < np.linalg.norm(hand.p_world_m[9] - hand.p_world_m[0]) < 0.12
     # The photo shows the palm side of a right hand, not mirrored.
     assert hand.handedness == "Right" and hand.score > 0.9
 
