@@ -116,7 +116,8 @@ lift:
   # (robust similarity, pixel rays for landmarks without usable depth); a landmark whose depth
   # disagrees with the fitted hand by more than consistency_m (occluded, depth edge, background)
   # is flagged and takes the hand's depth on its own pixel ray. depth: the paper's per-landmark
-  # deprojection (deproject: section), bit for bit as before.
+  # deprojection (deproject: section), bit for bit as before; with hand_pose.degenerate_fallback:
+  # none as well, the whole conversion is the paper's.
   completion_sigma_m: 0.02
   consistency_m: 0.015
   iterations: 5

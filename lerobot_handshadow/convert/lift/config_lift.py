@@ -36,7 +36,8 @@ class LiftConfig:
     another finger or a held object, on a depth edge, background, hole) takes its depth from the
     fitted hand, corrected by its consistent neighbours, on its own pixel ray. Every landmark of an
     accepted hand then has a position. ``depth``: the paper's per-landmark deprojection
-    (``deproject``), unchanged.
+    (``deproject``), bit for bit as before this stage existed; with ``hand_pose.degenerate_fallback:
+    none`` as well, the whole conversion is the paper's.
     """
 
     method: Literal["fit", "depth"] = "fit"
