@@ -73,7 +73,8 @@ def frame_reasons(
     reason = np.full(len(target_valid), code["landmarks missing"], dtype=np.int8)
     reason[degenerate] = code["degenerate frame"]
     reason[obs.detected & (status == LiftStatus.REJECTED)] = code["lift fit rejected"]
-    reason[obs.detected & (status == LiftStatus.NO_DEPTH)] = code["no depth at the hand"]
+    no_depth = (status == LiftStatus.NO_DEPTH) | ((status == LiftStatus.NO_SHAPE) & ~obs.hand_accepted)
+    reason[obs.detected & no_depth] = code["no depth at the hand"]  # NO_SHAPE: the paper's 50 % rule
     reason[seen & ~obs.detected] = code["rejected by selection"]
     reason[~seen] = code["no detection"]
     reached = np.where(reachable, code["target"], code["unreachable"])

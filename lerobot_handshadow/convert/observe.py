@@ -163,20 +163,22 @@ def _lift(
         p_cam = np.full((NUM_LANDMARKS, 3), np.nan)
         ok = np.zeros(NUM_LANDMARKS, dtype=bool)
         residual = np.full(NUM_LANDMARKS, np.nan)
-        accepted, status = False, LiftStatus.NO_HAND
+        accepted, status, used_fit = False, LiftStatus.NO_HAND, False
         if hand is not None:
             uv = hand.uv_px
             p_cam, ok, accepted = deproject_landmarks(uv, windows[k], intr, deproject)
             status = LiftStatus.OK if accepted else LiftStatus.NO_DEPTH
-            if fitted is not None and fitted.status[k] != LiftStatus.NO_SHAPE:
+            if fitted is not None:
                 status = LiftStatus(fitted.status[k])
+            used_fit = fitted is not None and status != LiftStatus.NO_SHAPE
+            if used_fit:
+                # The fit decides (a rejected fit is no hand, not the deprojection's guess).
                 accepted = status == LiftStatus.OK
                 p_cam, ok, residual = fitted.p_cam_m[k], fitted.consistent[k], fitted.residual_m[k]
-            elif fitted is not None:
-                status = LiftStatus.NO_SHAPE
             k += 1
-        row = (frame.t_s, frame.t_color_s, frame.t_depth_s, uv, hand is not None, p_cam,
-               ok if lift.method == "depth" or status == LiftStatus.NO_SHAPE else np.isfinite(p_cam[:, 0]),
+        # fit: every landmark of an accepted hand has a position; ok = its own depth agreed.
+        valid = np.isfinite(p_cam[:, 0]) if used_fit else ok
+        row = (frame.t_s, frame.t_color_s, frame.t_depth_s, uv, hand is not None, p_cam, valid,
                accepted, seen, status, ok, residual)
         for key, value in zip(columns, row, strict=True):
             columns[key].append(value)
