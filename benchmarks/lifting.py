@@ -7,6 +7,8 @@
 2. **End to end** with the real MediaPipe model (``retarget_recording``, default configuration; old =
    ``lift.method: depth`` + ``hand_pose.degenerate_fallback: none``): commanded arm joints, tool point
    and tool orientation against the truth (median over the kept frames).
+   2b: the same with MediaPipe's pixels or shape replaced by the truth (landmark files), to tell
+   the fit's own error from the detector's.
 3. **Real hand video** with constant-plane depth (``bench_common.video_bag``): valid-target rate,
    frames by reason, target paths, bone-length CV.
 4. **Cost** of the fit (ms/frame in batches of ``ObserveConfig.align_batch_frames``).
@@ -40,6 +42,7 @@ from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig, 
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, sample_depth
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
+from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector, save_detections
 from lerobot_handshadow.convert.lift import LiftConfig, fit_hands
 from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
 from lerobot_handshadow.convert.quality import evaluate_episode, rotation_angle_rad
@@ -55,6 +58,7 @@ from lerobot_handshadow.convert.sample.builtin import (
 )
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import MOTORS
+from lerobot_handshadow.types import HandDetection
 
 GROUPS = {
     "wrist": [0], "thumb MCP": [2], "index MCP": [5], "MCPs (5,9,13,17)": [5, 9, 13, 17],
@@ -162,6 +166,28 @@ def end_to_end(traj: Trajectory, truth: SampleTruth) -> dict[str, str]:
         e = err3[:, GROUPS[name]]
         out[f"3-D {name} (mm)"] = f"{np.nanmedian(e):.1f}"
     out["valid-target rate"] = f"{tv.mean():.1%}"
+    return out
+
+
+def error_sources(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
+    """End to end (new lifting) with the detector's pixels and shape swapped for the truth, one at a
+    time, through landmark files: where the remaining error comes from."""
+    uv_mp, world_mp, _, _ = detections(bag)
+    n = min(len(uv_mp), len(truth.t_s))
+    found = np.isfinite(world_mp[:n]).all(axis=(1, 2))
+    world_true = np.full((n, 21, 3), np.nan)
+    world_true[found] = perturbed_true_shape(truth.p_cam_m[:n][found], np.random.default_rng(0))
+    out = {}
+    for name, uv, world in (("MediaPipe pixels + true shape ± 3 mm", uv_mp[:n], world_true),
+                            ("true pixels + MediaPipe shape", truth.uv_px[:n], world_mp[:n]),
+                            ("true pixels + true shape ± 3 mm", truth.uv_px[:n], world_true)):
+        frames = [[HandDetection(uv_px=uv[k], presence=np.ones(21), handedness="Right", score=1.0,
+                                 p_world_m=world[k])] if found[k] else [] for k in range(n)]
+        path = save_detections(BENCH_DIR / "lifting_sources.npz", truth.t_s[:n], frames)
+        with open_recording(bag) as rec:
+            traj = retarget_recording(rec, new_config(), rec.color_fps, load_chain(), ReplayDetector(path),
+                                      progress=False)
+        out[name] = end_to_end(traj, truth)
     return out
 
 
@@ -285,6 +311,9 @@ def main() -> None:
     out["end_to_end"] = {name: end_to_end(convert(bag, cfg())[0], truth)
                          for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config))}
     print(table(out["end_to_end"]))
+    print("\n### 2b. Where the error comes from: new lifting end to end with pixels / shape from the truth\n")
+    out["error_sources"] = error_sources(bag, truth)
+    print(table(out["error_sources"]))
     print("\n### 3. Real hand video, constant-plane depth\n")
     vbag = video_bag()
     out["video"] = {name: video_metrics(*convert(vbag, cfg()))
