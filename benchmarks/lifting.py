@@ -166,6 +166,9 @@ def end_to_end(traj: Trajectory, truth: SampleTruth) -> dict[str, str]:
         e = err3[:, GROUPS[name]]
         out[f"3-D {name} (mm)"] = f"{np.nanmedian(e):.1f}"
     out["valid-target rate"] = f"{tv.mean():.1%}"
+    report = evaluate_episode(traj, "sample", 1.0 / float(np.median(np.diff(traj.t_s))), chain)
+    out["bone-length CV median / max"] = (f"{100 * report.bone_length_cv_median:.1f} / "
+                                          f"{100 * report.bone_length_cv_max:.1f} %")
     return out
 
 
@@ -197,7 +200,7 @@ def video_metrics(traj: Trajectory, fps: float) -> dict[str, str]:
         "valid-target rate": f"{report.valid_target_rate:.1%}",
         "frames kept / total": f"{report.frames_kept}/{report.frames_total}",
         "bone-length CV median": f"{100 * report.bone_length_cv_median:.1f} %",
-        "bone-length CV max": f"{100 * np.nanmax(list(report.bone_length_cv.values())):.1f} %",
+        "bone-length CV max": f"{100 * report.bone_length_cv_max:.1f} %",
         "lift residual median (mm)": f"{report.lift_residual_mm_median:.1f}",
         "EE jitter (mm / deg)": f"{report.ee_jitter_mm:.2f} / {report.ee_jitter_deg:.2f}",
     }

@@ -59,6 +59,8 @@ class EpisodeQuality:
     hand (before smoothing): a real hand's bones do not change, so this measures the lifting's
     consistency without ground truth."""
     bone_length_cv_median: float = float("nan")
+    bone_length_cv_max: float = float("nan")
+    """The worst bone (the median hides one badly lifted landmark: a tip read off the background)."""
     lift_residual_mm_median: float = float("nan")
     """Median |measured − fitted depth| over the landmarks that agreed with the fitted hand."""
     lift_consistent_fraction: float = float("nan")
@@ -103,6 +105,7 @@ def _lift_checks(traj: Trajectory) -> dict:
     out = {
         "bone_length_cv": dict(zip(BONE_NAMES, map(float, cv), strict=True)),
         "bone_length_cv_median": float(np.nanmedian(cv)) if np.isfinite(cv).any() else float("nan"),
+        "bone_length_cv_max": float(np.nanmax(cv)) if np.isfinite(cv).any() else float("nan"),
     }
     if traj.lift_consistent is not None and traj.lift_residual_m is not None:
         cons = traj.lift_consistent & traj.hand_accepted[:, None]
@@ -189,7 +192,8 @@ def format_table(reports: list[EpisodeQuality]) -> str:
         rows.append(("target path tips/wrist/palm", [
             "/".join(str(r.target_paths[p]) for p in TARGET_PATHS[1:]) for r in reports]))
     rows += [
-        ("bone-length CV median (%)", [f"{100 * r.bone_length_cv_median:.1f}" for r in reports]),
+        ("bone-length CV median / max (%)", [
+            f"{100 * r.bone_length_cv_median:.1f} / {100 * r.bone_length_cv_max:.1f}" for r in reports]),
         ("lift residual median (mm)", [f"{r.lift_residual_mm_median:.1f}" for r in reports]),
         ("lift consistent landmarks", [f"{r.lift_consistent_fraction:.1%}" for r in reports]),
     ]

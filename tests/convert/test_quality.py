@@ -64,6 +64,7 @@ def test_the_report_counts_frames_by_reason_in_table_json_and_plot(converted_dat
     assert report.frames_by_reason["target"] + report.frames_by_reason["below the floor"] + \
         report.frames_by_reason["unreachable"] == int(traj.target_valid.sum())
     assert np.isfinite(report.bone_length_cv_median) and report.bone_length_cv_median < 0.05
+    assert report.bone_length_cv_max >= report.bone_length_cv_median
     table = quality.format_table([report])
     assert "frames: no detection" in table and "bone-length CV" in table
     quality.save_reports([report], tmp_path / "q.json")
