@@ -16,7 +16,11 @@ camera recording::
 
 Extrinsics follow the SDK: ``Stream_i/tf/<ref>`` maps points from the reference stream's
 optical frame to stream i's (``p_stream = R p_ref + t``); depth is the reference.
-Frame times: ``t_s`` (seconds, ≥ 0) is both the bag record time and the image header stamp.
+Frame times: ``t_s`` (seconds, ≥ 0) is the image header stamp (what the SDK reports as the frame
+timestamp, in ms); the bag record time is ``t_s`` + 2 ns. The SDK's reader takes the static
+description (file version, info, intrinsics, extrinsics, options) at record time 1 ns (ROS time 0
+is invalid; the index loader drops such messages, ``/file_version`` with them) and streams frames
+from 2 ns on.
 """
 
 from __future__ import annotations
@@ -52,6 +56,10 @@ COLOR_SENSOR = "/device_0/sensor_1"
 COLOR_ENCODINGS = {"rgb8": "rgb8", "bgr8": "bgr8", "yuyv": "YUYV"}
 """``color_encoding`` argument → encoding string the SDK writes."""
 TIMESTAMP_DOMAIN = "Hardware Clock"
+STATIC_RECORD_NS = 1
+"""Bag record time of the static description (the SDK's ``get_static_file_info_timestamp``)."""
+FRAME_RECORD_OFFSET_NS = 2
+"""Bag record time of a frame captured at ``t_s`` = ``t_s`` in ns + this (the SDK streams from 2 ns)."""
 
 _IMAGE = "sensor_msgs/msg/Image"
 _CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
@@ -190,6 +198,7 @@ class RealSenseBagWriter:
         if not (math.isfinite(t_s) and t_s >= 0):
             raise ValueError(f"frame time must be a finite number of seconds ≥ 0, got {t_s!r}")
         t_ns = round(t_s * 1e9)
+        record_ns = t_ns + FRAME_RECORD_OFFSET_NS
         ts = self._typestore
         seq = self._seq[prefix]
         self._seq[prefix] = seq + 1
@@ -205,14 +214,14 @@ class RealSenseBagWriter:
             step=step,
             data=data.reshape(-1).view(np.uint8),
         )
-        self._write(f"{prefix}/image/data", _IMAGE, t_ns, image)
+        self._write(f"{prefix}/image/data", _IMAGE, record_ns, image)
         for key, value in (
             ("timestamp_domain", TIMESTAMP_DOMAIN),
             ("Frame Counter", str(seq)),
             ("Frame Timestamp", str(t_ns // 1000)),
         ):
             self._write(
-                f"{prefix}/image/metadata", _KEY_VALUE, t_ns, ts.types[_KEY_VALUE](key=key, value=value)
+                f"{prefix}/image/metadata", _KEY_VALUE, record_ns, ts.types[_KEY_VALUE](key=key, value=value)
             )
 
     def _write(self, topic: str, msgtype: str, t_ns: int, msg: object) -> None:
@@ -228,9 +237,14 @@ class RealSenseBagWriter:
         ts = self._typestore
         types = ts.types
         self._write(
-            "/file_version", "std_msgs/msg/UInt32", 0, types["std_msgs/msg/UInt32"](data=FILE_VERSION)
+            "/file_version",
+            "std_msgs/msg/UInt32",
+            STATIC_RECORD_NS,
+            types["std_msgs/msg/UInt32"](data=FILE_VERSION),
         )
-        self._write("/device_0/info", _KEY_VALUE, 0, types[_KEY_VALUE](key="Name", value=DEVICE_NAME))
+        self._write(
+            "/device_0/info", _KEY_VALUE, STATIC_RECORD_NS, types[_KEY_VALUE](key="Name", value=DEVICE_NAME)
+        )
         streams = (
             (DEPTH_SENSOR, DEPTH_PREFIX, "Stereo Module", self.depth_fps, "mono16", self.depth_intr),
             (
@@ -243,21 +257,27 @@ class RealSenseBagWriter:
             ),
         )
         for sensor, prefix, name, fps, encoding, intr in streams:
-            self._write(f"{sensor}/info", _KEY_VALUE, 0, types[_KEY_VALUE](key="Name", value=name))
+            self._write(
+                f"{sensor}/info", _KEY_VALUE, STATIC_RECORD_NS, types[_KEY_VALUE](key="Name", value=name)
+            )
             info = types[STREAM_INFO_TYPE](fps=round(fps), encoding=encoding, is_recommended=True)
-            self._write(f"{prefix}/info", STREAM_INFO_TYPE, 0, info)
-            self._write(f"{prefix}/info/camera_info", _CAMERA_INFO, 0, self._camera_info(intr))
-        self._write(f"{DEPTH_PREFIX}/tf/0", _TRANSFORM, 0, self._transform(RigidTransform.identity()))
-        self._write(f"{COLOR_PREFIX}/tf/0", _TRANSFORM, 0, self._transform(self.depth_to_color))
+            self._write(f"{prefix}/info", STREAM_INFO_TYPE, STATIC_RECORD_NS, info)
+            self._write(f"{prefix}/info/camera_info", _CAMERA_INFO, STATIC_RECORD_NS, self._camera_info(intr))
+        self._write(
+            f"{DEPTH_PREFIX}/tf/0", _TRANSFORM, STATIC_RECORD_NS, self._transform(RigidTransform.identity())
+        )
+        self._write(
+            f"{COLOR_PREFIX}/tf/0", _TRANSFORM, STATIC_RECORD_NS, self._transform(self.depth_to_color)
+        )
         units = f"{DEPTH_SENSOR}/option/Depth Units"
         self._write(
             f"{units}/value",
             "std_msgs/msg/Float32",
-            0,
+            STATIC_RECORD_NS,
             types["std_msgs/msg/Float32"](data=self.depth_units_m),
         )
         description = types["std_msgs/msg/String"](data="Number of meters represented by a single depth unit")
-        self._write(f"{units}/description", "std_msgs/msg/String", 0, description)
+        self._write(f"{units}/description", "std_msgs/msg/String", STATIC_RECORD_NS, description)
 
     def _camera_info(self, intr: Intrinsics) -> object:
         types = self._typestore.types
