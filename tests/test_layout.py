@@ -91,6 +91,14 @@ def test_every_stage_says_what_it_takes_and_gives(stage: str) -> None:
     assert "Takes" in doc and "gives" in doc.lower(), f"{init}: say what it takes and gives"
 
 
+def test_only_the_plugin_entry_imports_live_mode() -> None:
+    """``live`` sits on top (it imports the converter and the robot package); nothing in the package
+    imports it back (the plugin entry ``lerobot_teleoperator_handshadow`` is outside it)."""
+    wrong = [f"{m} imports {t}" for m, ts in _imports().items() if not m.startswith("lerobot_handshadow.live")
+             for t in ts if t.startswith("lerobot_handshadow.live")]
+    assert not wrong, "\n".join(wrong)
+
+
 def test_shared_packages_do_not_import_the_converter_or_preview() -> None:
     shared = ("lerobot_handshadow.types", "lerobot_handshadow.camera", "lerobot_handshadow.robot")
     above = ("lerobot_handshadow.convert", "lerobot_handshadow.preview")

@@ -45,17 +45,21 @@ class HandshadowLiveConfig(TeleoperatorConfig):
     in ``get_action`` (one period) follow from it."""
     engage_s: float = 1.0
     """The hand must be tracked (a valid gripper target in every frame, gaps below ``lost_s``) this
-    long before the arm follows."""
+    long before the arm follows. This and the next two are camera time (frame timestamps)."""
     lost_s: float = 0.15
     """No valid target for this long counts as a tracking loss (shorter gaps just hold)."""
     rest_after_s: float = 2.0
     """The arm holds until this long after the hand was last seen, then eases to ``rest_action``
     (and must engage again)."""
+    stall_s: float = 0.5
+    """Wall-clock seconds without any frame after which the camera counts as stalled: the time since
+    its last frame then counts as hand missing (hold, then rest)."""
     rest_action: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     """Rest pose in action units (shoulder_pan … wrist_roll, gripper); default mid-range with the gripper
     closed (so101_sim's start pose). Set your arm's folded pose, e.g. ``[0, -100, 97, 75, 0, 0]``."""
     rest_speed: float = 30.0
-    """Speed of the ease to ``rest_action`` (action units / s, i.e. °/s)."""
+    """Speed of the ease to ``rest_action``, and from there to the hand after engaging (action units /
+    s, i.e. °/s)."""
     max_step: float = 10.0
     """Safety cap of the change of any action value between two consecutive ``get_action`` calls."""
     workspace_min_m: list[float] = field(default_factory=lambda: [0.05, -0.35, 0.0])
@@ -82,6 +86,7 @@ class HandshadowLiveConfig(TeleoperatorConfig):
         positive = {
             "fps": self.fps, "camera_fps": self.camera_fps, "width": self.width, "height": self.height,
             "rest_speed": self.rest_speed, "max_step": self.max_step, "lost_s": self.lost_s,
+            "stall_s": self.stall_s,
         }
         bad = {name: value for name, value in positive.items() if not value > 0}
         non_negative = {"engage_s": self.engage_s, "rest_after_s": self.rest_after_s,

@@ -13,6 +13,10 @@ waits at most one period of ``fps`` for a fresh hand action, then applies the sa
 * ``holding``: no valid target for ``lost_s``: keep the last action; ``rest_after_s`` after the hand
   was last seen → ``resting`` (and it must engage again).
 
+These times are camera time (the frames' timestamps: a played-back bag behaves as recorded, however
+busy the host), plus, once no frame at all has arrived for ``stall_s`` (wall clock), the time since
+the last one: a stalled camera is a tracking loss.
+
 Every action is clamped to the follower's joint limits. Per-stage latencies are logged every
 ``log_every_s`` and at disconnect.
 """
@@ -87,15 +91,22 @@ class HandshadowLive(Teleoperator):
         """Every processed frame's sample (≈ 55 min at 30 fps), newest last."""
         self._hand_action: np.ndarray | None = None
         self._hand_frame_t_s = np.nan
-        self._last_target_s: float | None = None
-        self._run_start_s: float | None = None
+        self._last_target_t_s: float | None = None
+        """Camera time of the newest frame with a valid target."""
+        self._run_start_t_s: float | None = None
+        """Camera time of the first frame of the current run of valid targets (gaps below ``lost_s``)."""
+        self._frame_t_s: float | None = None
+        self._frame_arrival_s = 0.0
+        """Camera time and arrival (``perf_counter``) of the newest processed frame."""
         self._sequence = 0
         self._consumed = 0
         self._last: np.ndarray | None = None
         self.state = "waiting"
         """``waiting``, ``engaging``, ``engaged``, ``holding`` or ``resting`` (after the last call)."""
         self.action_frame_t_s = np.nan
-        """Frame time of the hand action the last call followed (NaN when not following)."""
+        """Camera time of the hand action the last call followed (NaN when not following)."""
+        self.camera_t_s = np.nan
+        """Camera time of the newest processed frame at the last call."""
 
     @cached_property
     def action_features(self) -> dict[str, type]:
@@ -156,17 +167,20 @@ class HandshadowLive(Teleoperator):
                 if last_t_s - t_s < RESTART_BACK_S:
                     continue  # a duplicate
                 self._pipeline.restart(make_detector(self._pipeline.config, self.config.landmarks))
+                with self._cond:
+                    self._last_target_t_s = self._run_start_t_s = None
             last_t_s = t_s
             sample = self._pipeline.process(frame.color_rgb, frame.depth_raw, t_s, frame.t_arrival_s)
             self.latency.dropped = self._source.dropped
             self.latency.add(sample)
             with self._cond:
                 self.samples.append(sample)
+                self._frame_t_s, self._frame_arrival_s = t_s, frame.t_arrival_s
                 if sample.action is not None:
-                    gap = None if self._last_target_s is None else frame.t_arrival_s - self._last_target_s
+                    gap = None if self._last_target_t_s is None else t_s - self._last_target_t_s
                     if gap is None or gap > self.config.lost_s:
-                        self._run_start_s = frame.t_arrival_s
-                    self._last_target_s = frame.t_arrival_s
+                        self._run_start_t_s = t_s
+                    self._last_target_t_s = t_s
                     self._hand_action = np.clip(sample.action, self._low, self._high)
                     self._hand_frame_t_s = t_s
                 self._sequence += 1
@@ -190,16 +204,20 @@ class HandshadowLive(Teleoperator):
                 self._cond.wait(1.0 / cfg.fps)
             self._consumed = self._sequence
             hand, frame_t_s = self._hand_action, self._hand_frame_t_s
-            last_seen, run_start = self._last_target_s, self._run_start_s
-        now = time.perf_counter()
-        tracked = last_seen is not None and now - last_seen <= cfg.lost_s
-        steady = tracked and run_start is not None and now - run_start >= cfg.engage_s
+            last_seen, run_start = self._last_target_t_s, self._run_start_t_s
+            frame_t_now, arrival = self._frame_t_s, self._frame_arrival_s
+        silent_s = time.perf_counter() - arrival
+        missing_s = np.inf if last_seen is None or frame_t_now is None else (
+            frame_t_now - last_seen + (silent_s if silent_s > cfg.stall_s else 0.0))
+        tracked = missing_s <= cfg.lost_s
+        steady = tracked and run_start is not None and last_seen - run_start >= cfg.engage_s
+        self.camera_t_s = np.nan if frame_t_now is None else frame_t_now
         if self.state in ("waiting", "resting") and steady:
             self.state = "engaging"
         elif self.state in ("engaging", "engaged", "holding"):
             if tracked:
                 self.state = "engaged" if self.state == "holding" else self.state
-            elif last_seen is None or now - last_seen > cfg.rest_after_s:
+            elif missing_s > cfg.rest_after_s:
                 self.state = "resting"
             else:
                 self.state = "holding"

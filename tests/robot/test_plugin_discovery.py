@@ -35,4 +35,5 @@ def test_register_third_party_plugins_imports_and_registers_us() -> None:
     assert result["before"] is False
     assert result["imported"] is True
     assert "handshadow" in result["teleops"]
+    assert "handshadow_live" in result["teleops"]
     assert "so101_sim" in result["robots"]
