@@ -59,13 +59,14 @@ smaller steps back are duplicates and skipped."""
 def require_camera_pose(path: str) -> None:
     """Refuse a converter YAML without an explicit ``camera`` section (the default preset is some other
     rig's pose: the arm would move to the wrong place)."""
-    data = yaml.safe_load(Path(path).read_text()) if Path(path).is_file() else None
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"--teleop.config={path} does not exist")
+    data = yaml.safe_load(Path(path).read_text())
     if not isinstance(data, dict) or not data.get("camera"):
         raise ValueError(
             f"--teleop.config={path} has no 'camera' section: live shadowing needs this rig's camera pose "
             "(e.g. 'camera: {position_m: [x, y, z], look_at_m: [x, y, z]}' in the base frame, m, or "
             "'camera: {preset: paper_stand}' for the paper's stand; see configs/cameras/)"
-            if Path(path).is_file() else f"--teleop.config={path} does not exist"
         )
 
 
@@ -87,8 +88,8 @@ class HandshadowLive(Teleoperator):
         self._stop = threading.Event()
         self._cond = threading.Condition()
         self.latency = LatencyLog()
-        self.samples: deque[LiveSample] = deque(maxlen=100_000)
-        """Every processed frame's sample (≈ 55 min at 30 fps), newest last."""
+        self.samples: deque[LiveSample] = deque(maxlen=9000)
+        """The processed frames' samples, newest last (the last 5 min at 30 fps, ≈ 1 kB each)."""
         self._hand_action: np.ndarray | None = None
         self._hand_frame_t_s = np.nan
         self._last_target_t_s: float | None = None
