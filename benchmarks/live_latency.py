@@ -6,7 +6,7 @@ converter's default detector configuration, one hand), while ``get_action`` is c
 ``lerobot-record`` does. Reported: per-stage median and p90 (ms) from the frame's arrival on the host
 to its action (``wait`` = the frame's age when the processing thread picks it up, ``total`` = arrival
 → action ready), frames processed and dropped, the achieved action rate (frames turned into actions
-per second), and how long ``get_action`` blocked (at most one period by design). Prints a markdown
+per second), and how long ``get_action`` blocked (at most half a period by design). Prints a markdown
 table and writes ``outputs/bench/live_latency.json``.
 
     .venv/bin/python benchmarks/live_latency.py [--bag PATH] [--seconds 10]

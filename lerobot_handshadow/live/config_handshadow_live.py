@@ -42,7 +42,7 @@ class HandshadowLiveConfig(TeleoperatorConfig):
     """Colour and depth stream resolution and rate requested from a live camera (not a bag)."""
     fps: int = 30
     """Rate of ``get_action`` calls (= ``--dataset.fps``): ``rest_speed`` per call and the longest wait
-    in ``get_action`` (one period) follow from it."""
+    in ``get_action`` (half a period) follow from it."""
     engage_s: float = 1.0
     """The hand must be tracked (a valid gripper target in every frame, gaps below ``lost_s``) this
     long before the arm follows. This and the next two are camera time (frame timestamps)."""

@@ -4,7 +4,8 @@ Two background threads: the capture thread keeps the newest colour + depth frame
 (:class:`~lerobot_handshadow.live.realsense_source.RealSenseSource`; older frames are dropped, never
 queued), the processing thread turns the newest frame into a hand action
 (:class:`~lerobot_handshadow.live.pipeline.LivePipeline`, the converter's stages). ``get_action``
-waits at most one period of ``fps`` for a fresh hand action, then applies the safety logic:
+waits at most half a period of ``fps`` for a fresh hand action (not at all if an unseen one is ready),
+then applies the safety logic:
 
 * ``waiting`` / ``resting``: ease to ``rest_action`` at ``rest_speed``; once the hand has been
   tracked steadily for ``engage_s`` →
@@ -51,6 +52,10 @@ from lerobot_handshadow.robot.so101 import ACTION_NAMES, ActionUnits, action_lim
 
 logger = logging.getLogger(__name__)
 
+WAIT_PERIODS = 0.5
+"""``get_action`` waits at most this fraction of a period of ``fps`` for a fresh hand action when the
+newest one was already returned: fresher actions when the pipeline keeps up, and the caller's loop
+(``lerobot-record`` sleeps the rest of its period) keeps its rate when the pipeline falls behind."""
 RESTART_BACK_S = 0.5
 """A frame time this much earlier than the previous one means the stream started over (a looping bag);
 smaller steps back are duplicates and skipped."""
@@ -156,6 +161,12 @@ class HandshadowLive(Teleoperator):
                     cfg.engage_s)
 
     def _process_loop(self) -> None:
+        try:
+            self._process_frames()
+        except Exception:  # the arm then holds and rests as for a stalled camera (stall_s)
+            logger.exception("handshadow_live: processing failed; no more hand actions (the arm rests)")
+
+    def _process_frames(self) -> None:
         assert self._source is not None and self._pipeline is not None
         last_t_s: float | None = None
         next_log_s = time.perf_counter() + self.config.log_every_s
@@ -198,11 +209,11 @@ class HandshadowLive(Teleoperator):
 
     @check_if_not_connected
     def get_action(self) -> RobotAction:
-        """The action for the newest processed frame (waits at most one period of ``fps`` for it)."""
+        """The action for the newest processed frame (waits at most ``WAIT_PERIODS`` of a period for it)."""
         cfg = self.config
         with self._cond:
             if self._sequence == self._consumed:
-                self._cond.wait(1.0 / cfg.fps)
+                self._cond.wait(WAIT_PERIODS / cfg.fps)
             self._consumed = self._sequence
             hand, frame_t_s = self._hand_action, self._hand_frame_t_s
             last_seen, run_start = self._last_target_t_s, self._run_start_t_s

@@ -102,17 +102,21 @@ def run(work: Path) -> SimpleNamespace:
         start = time.perf_counter()
         for k in range(round((DURATION_S + 1.0) * FPS)):
             state = robot.get_observation()
+            t0 = time.perf_counter()
             action = teleop.get_action()
+            blocked_s = time.perf_counter() - t0
             robot.send_action(action)
-            rows.append((teleop.camera_t_s, teleop.state, teleop.action_frame_t_s,
+            rows.append((blocked_s, teleop.camera_t_s, teleop.state, teleop.action_frame_t_s,
                          [action[n] for n in ACTION_NAMES], [state[n] for n in ACTION_NAMES]))
             time.sleep(max(0.0, (k + 1) / FPS - (time.perf_counter() - start)))
     finally:
         teleop.disconnect()
         robot.disconnect()
-    camera_t, state, frame_t, action, observed = zip(*rows, strict=True)
-    return SimpleNamespace(camera_t_s=np.array(camera_t), state=list(state), frame_t_s=np.array(frame_t),
-                           action=np.array(action), observed=np.array(observed), teleop=teleop)
+    blocked, camera_t, state, frame_t, action, observed = zip(*rows, strict=True)
+    return SimpleNamespace(
+        blocked_s=np.array(blocked), camera_t_s=np.array(camera_t), state=list(state),
+        frame_t_s=np.array(frame_t), action=np.array(action), observed=np.array(observed), teleop=teleop,
+    )
 
 
 def test_actions_track_the_offline_converter_after_engaging(
@@ -174,6 +178,10 @@ def test_every_step_is_bounded_and_frames_are_not_queued(run: SimpleNamespace) -
     assert latency.processed >= 0.8 * DURATION_S * FPS, "the live pipeline kept up with 30 fps"
     # A frame is processed when it is the newest: its age at pick-up stays within a frame period.
     assert summary["wait"][0] < 1e3 / FPS
+    # get_action waits at most half a period for a fresh action (scheduling on a loaded host aside).
+    blocked_ms = run.blocked_s * 1e3
+    print(f"get_action blocked: median {np.median(blocked_ms):.1f} ms, max {blocked_ms.max():.1f} ms")
+    assert np.median(run.blocked_s) <= 0.5 / FPS + 0.002
 
 
 def test_connect_refuses_a_config_without_camera_pose(work: Path) -> None:
