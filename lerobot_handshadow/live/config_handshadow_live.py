@@ -46,6 +46,11 @@ class HandshadowLiveConfig(TeleoperatorConfig):
     engage_s: float = 1.0
     """The hand must be tracked (a valid gripper target in every frame, gaps below ``lost_s``) this
     long before the arm follows. This and the next two are camera time (frame timestamps)."""
+    engage_gesture: str = "none"
+    """``none``: steady tracking alone engages; ``pinch``: the hand must also hold a pinch (thumb and index
+    together: gripper action at most ``pinch_below``) for all of ``engage_s`` (the clutch)."""
+    pinch_below: float = 20.0
+    """Gripper action (0 closed – 100 open) at or below which the hand counts as pinching."""
     lost_s: float = 0.15
     """No valid target for this long counts as a tracking loss (shorter gaps just hold)."""
     rest_after_s: float = 2.0
@@ -95,6 +100,10 @@ class HandshadowLiveConfig(TeleoperatorConfig):
         if bad:
             raise ValueError(
                 f"--teleop: {sorted(positive)} must be > 0 and {sorted(non_negative)} >= 0; got {bad}"
+            )
+        if self.engage_gesture not in ("none", "pinch"):
+            raise ValueError(
+                f"--teleop.engage_gesture must be 'none' or 'pinch', got {self.engage_gesture!r}"
             )
         if len(self.rest_action) != 6:
             raise ValueError(

@@ -8,7 +8,8 @@ waits at most half a period of ``fps`` for a fresh hand action (not at all if an
 then applies the safety logic:
 
 * ``waiting`` / ``resting``: ease to ``rest_action`` at ``rest_speed``; once the hand has been
-  tracked steadily for ``engage_s`` →
+  tracked steadily for ``engage_s`` (with ``engage_gesture="pinch"``: pinched, i.e. the gripper
+  action at most ``pinch_below``, all that time) →
 * ``engaging``: towards the hand at ``rest_speed`` until within one ``rest_speed`` step of it →
 * ``engaged``: follow the hand, at most ``max_step`` per call;
 * ``holding``: no valid target for ``lost_s``: keep the last action; ``rest_after_s`` after the hand
@@ -100,7 +101,9 @@ class HandshadowLive(Teleoperator):
         self._last_target_t_s: float | None = None
         """Camera time of the newest frame with a valid target."""
         self._run_start_t_s: float | None = None
-        """Camera time of the first frame of the current run of valid targets (gaps below ``lost_s``)."""
+        self._run_last_t_s: float | None = None
+        """Camera time of the first and the newest frame of the current run of frames that count for
+        engaging (a valid target, and the ``engage_gesture``), gaps below ``lost_s``."""
         self._frame_t_s: float | None = None
         self._frame_arrival_s = 0.0
         """Camera time and arrival (``perf_counter``) of the newest processed frame."""
@@ -180,7 +183,7 @@ class HandshadowLive(Teleoperator):
                     continue  # a duplicate
                 self._pipeline.restart(make_detector(self._pipeline.config, self.config.landmarks))
                 with self._cond:
-                    self._last_target_t_s = self._run_start_t_s = None
+                    self._last_target_t_s = self._run_start_t_s = self._run_last_t_s = None
             last_t_s = t_s
             sample = self._pipeline.process(frame.color_rgb, frame.depth_raw, t_s, frame.t_arrival_s)
             self.latency.dropped = self._source.dropped
@@ -189,10 +192,12 @@ class HandshadowLive(Teleoperator):
                 self.samples.append(sample)
                 self._frame_t_s, self._frame_arrival_s = t_s, frame.t_arrival_s
                 if sample.action is not None:
-                    gap = None if self._last_target_t_s is None else t_s - self._last_target_t_s
-                    if gap is None or gap > self.config.lost_s:
-                        self._run_start_t_s = t_s
                     self._last_target_t_s = t_s
+                    if self.config.engage_gesture == "none" or sample.action[5] <= self.config.pinch_below:
+                        gap = None if self._run_last_t_s is None else t_s - self._run_last_t_s
+                        if gap is None or gap > self.config.lost_s:
+                            self._run_start_t_s = t_s
+                        self._run_last_t_s = t_s
                     self._hand_action = np.clip(sample.action, self._low, self._high)
                     self._hand_frame_t_s = t_s
                 self._sequence += 1
@@ -216,13 +221,14 @@ class HandshadowLive(Teleoperator):
                 self._cond.wait(WAIT_PERIODS / cfg.fps)
             self._consumed = self._sequence
             hand, frame_t_s = self._hand_action, self._hand_frame_t_s
-            last_seen, run_start = self._last_target_t_s, self._run_start_t_s
+            last_seen, run_start, run_last = self._last_target_t_s, self._run_start_t_s, self._run_last_t_s
             frame_t_now, arrival = self._frame_t_s, self._frame_arrival_s
         silent_s = time.perf_counter() - arrival
         missing_s = np.inf if last_seen is None or frame_t_now is None else (
             frame_t_now - last_seen + (silent_s if silent_s > cfg.stall_s else 0.0))
         tracked = missing_s <= cfg.lost_s
-        steady = tracked and run_start is not None and last_seen - run_start >= cfg.engage_s
+        steady = (tracked and run_start is not None and run_last is not None and frame_t_now - run_last
+                  <= cfg.lost_s and run_last - run_start >= cfg.engage_s)
         self.camera_t_s = np.nan if frame_t_now is None else frame_t_now
         if self.state in ("waiting", "resting") and steady:
             self.state = "engaging"

@@ -184,6 +184,28 @@ def test_every_step_is_bounded_and_frames_are_not_queued(run: SimpleNamespace) -
     assert np.median(run.blocked_s) <= 0.5 / FPS + 0.002
 
 
+def test_pinch_gesture_engages_only_after_a_held_pinch(work: Path, offline: np.ndarray) -> None:
+    """The clutch: open-hand tracking never engages; the pick's pinch (gripper ≈ 30, open ≈ 61) held
+    for engage_s does."""
+    pinch_below = 40.0
+    teleop = HandshadowLive(_live_config(work, engage_gesture="pinch", pinch_below=pinch_below))
+    teleop.connect()
+    rows = []
+    try:
+        start = time.perf_counter()
+        for k in range(round((LAST_HAND_FRAME / FPS) * FPS)):
+            teleop.get_action()
+            rows.append((teleop.state, teleop.camera_t_s))
+            time.sleep(max(0.0, (k + 1) / FPS - (time.perf_counter() - start)))
+    finally:
+        teleop.disconnect()
+    following = [t for state, t in rows if state in ("engaging", "engaged")]
+    assert following, "the held pinch engaged the arm"
+    first_pinch_s = int(np.argmax(offline[:, 5] <= pinch_below)) / FPS
+    print(f"pinch from {first_pinch_s:.2f} s (offline), engaged at {following[0]:.2f} s")
+    assert following[0] >= first_pinch_s + ENGAGE_S - 2.0 / FPS, "engaged before engage_s of pinching"
+
+
 def test_connect_refuses_a_config_without_camera_pose(work: Path) -> None:
     (work / "no_camera.yaml").write_text("ik: {z_min_m: 0.05}\n")
     teleop = HandshadowLive(_live_config(work, config=str(work / "no_camera.yaml")))
