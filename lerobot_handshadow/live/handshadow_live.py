@@ -12,8 +12,9 @@ then applies the safety logic:
   action at most ``pinch_below``, all that time) →
 * ``engaging``: towards the hand at ``rest_speed`` until within one ``rest_speed`` step of it →
 * ``engaged``: follow the hand, at most ``max_step`` per call;
-* ``holding``: no valid target for ``lost_s``: keep the last action; ``rest_after_s`` after the hand
-  was last seen → ``resting`` (and it must engage again).
+* ``holding``: no valid target for ``lost_s``: keep the last action (the hand back before
+  ``rest_after_s``: ``engaged`` again); ``rest_after_s`` after the hand was last seen → ``resting``
+  (and it must engage again).
 
 These times are camera time (the frames' timestamps: a played-back bag behaves as recorded, however
 busy the host), plus, once no frame at all has arrived for ``stall_s`` (wall clock), the time since
@@ -140,7 +141,11 @@ class HandshadowLive(Teleoperator):
         require_camera_pose(cfg.config)
         convert = load_config(cfg.config)
         detector = make_detector(convert, cfg.landmarks)
-        source = RealSenseSource(cfg.bag, cfg.serial, cfg.width, cfg.height, cfg.camera_fps, cfg.bag_loop)
+        try:
+            source = RealSenseSource(cfg.bag, cfg.serial, cfg.width, cfg.height, cfg.camera_fps, cfg.bag_loop)
+        except Exception:
+            detector.close()
+            raise
         try:
             g = source.geometry
             aligner = DepthAligner(g.depth, g.color, g.depth_to_color, g.depth_units_m)
