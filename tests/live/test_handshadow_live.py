@@ -206,6 +206,27 @@ def test_pinch_gesture_engages_only_after_a_held_pinch(work: Path, offline: np.n
     assert following[0] >= first_pinch_s + ENGAGE_S - 2.0 / FPS, "engaged before engage_s of pinching"
 
 
+def test_a_looping_bag_starts_the_stages_over(tmp_path: Path, work: Path) -> None:
+    """``bag_loop``: at the end the SDK starts the bag again; the frame times jump back and the live
+    pipeline restarts (fresh detector, tracks, filter) and keeps turning frames into actions."""
+    write_ground_truth_recording(tmp_path / "short.bag", tmp_path / "short.landmarks.json",
+                                 SampleConfig(duration_s=1.0, fps=FPS))
+    teleop = HandshadowLive(_live_config(
+        work, bag=str(tmp_path / "short.bag"), landmarks=str(tmp_path / "short.landmarks.json"),
+        bag_loop=True,
+    ))
+    teleop.connect()
+    try:
+        time.sleep(2.6)
+    finally:
+        teleop.disconnect()
+    t_s = np.array([s.t_frame_s for s in teleop.samples])
+    restarts = np.flatnonzero(np.diff(t_s) < -0.5)
+    assert len(restarts) >= 1, t_s
+    after = list(teleop.samples)[restarts[0] + 1:]
+    assert sum(s.action is not None for s in after) >= 0.8 * len(after) > 0
+
+
 def test_connect_refuses_a_config_without_camera_pose(work: Path) -> None:
     (work / "no_camera.yaml").write_text("ik: {z_min_m: 0.05}\n")
     teleop = HandshadowLive(_live_config(work, config=str(work / "no_camera.yaml")))
