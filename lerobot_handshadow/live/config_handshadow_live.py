@@ -6,7 +6,8 @@ The follower mirrors a hand in front of a RealSense camera, in real time, throug
 stages and configuration (``config``: the converter's YAML, which must set ``camera``). Units are the
 follower's action units (``use_degrees=True``: arm degrees, 0 = mid-range; gripper 0–100, 100 = open).
 
-Safety: the arm follows only once the hand has been tracked steadily for ``engage_s``; before that,
+Safety: the arm follows only once the hand has been tracked steadily for ``engage_s`` (optionally
+holding a pinch: ``engage_gesture``); before that,
 and after a tracking loss longer than ``rest_after_s`` (the arm holds in between), it eases to
 ``rest_action`` at ``rest_speed``. Every returned action is clamped to the joint limits and moves at
 most ``max_step`` per ``get_action`` call; gripper targets are kept inside the ``workspace_*_m`` box.
@@ -45,7 +46,8 @@ class HandshadowLiveConfig(TeleoperatorConfig):
     in ``get_action`` (half a period) follow from it."""
     engage_s: float = 1.0
     """The hand must be tracked (a valid gripper target in every frame, gaps below ``lost_s``) this
-    long before the arm follows. This and the next two are camera time (frame timestamps)."""
+    long before the arm follows. ``engage_s``, ``lost_s`` and ``rest_after_s`` are camera time (frame
+    timestamps: a played-back bag behaves as recorded however busy the host is)."""
     engage_gesture: str = "none"
     """``none``: steady tracking alone engages; ``pinch``: the hand must also hold a pinch (thumb and index
     together: gripper action at most ``pinch_below``) for all of ``engage_s`` (the clutch)."""
@@ -61,7 +63,7 @@ class HandshadowLiveConfig(TeleoperatorConfig):
     its last frame then counts as hand missing (hold, then rest)."""
     rest_action: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     """Rest pose in action units (shoulder_pan … wrist_roll, gripper); default mid-range with the gripper
-    closed (so101_sim's start pose). Set your arm's folded pose, e.g. ``[0, -100, 97, 75, 0, 0]``."""
+    closed (so101_sim's start pose). Set your arm's folded pose (its ``observation.state`` there)."""
     rest_speed: float = 30.0
     """Speed of the ease to ``rest_action``, and from there to the hand after engaging (action units /
     s, i.e. °/s)."""
