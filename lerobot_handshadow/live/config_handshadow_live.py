@@ -63,7 +63,9 @@ class HandshadowLiveConfig(TeleoperatorConfig):
     its last frame then counts as hand missing (hold, then rest)."""
     rest_action: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     """Rest pose in action units (shoulder_pan … wrist_roll, gripper); default mid-range with the gripper
-    closed (so101_sim's start pose). Set your arm's folded pose (its ``observation.state`` there)."""
+    closed (so101_sim's start pose). It is also the first action (``get_action`` cannot see where the arm
+    is): put the arm near it before connecting, set it to your arm's folded pose (its
+    ``observation.state`` there), and on a real arm set ``--robot.max_relative_target`` too."""
     rest_speed: float = 30.0
     """Speed of the ease to ``rest_action``, and from there to the hand after engaging (action units /
     s, i.e. °/s)."""
