@@ -418,7 +418,7 @@ def test_bad_rates_and_settings_fail_before_any_work(
             main([*base, "--fps", fps])
         assert exit_info.value.code == 2
     assert main([*base, "--fps", "1000"]) == 1
-    assert "--fps 1000 is above the colour stream's 15 fps" in caplog.text
+    assert "--fps 1000 is above the 15 fps of" in caplog.text
     cutoff = tmp_path / "cutoff.yaml"
     cutoff.write_text("joint_smoothing: {cutoff_hz: 10}\n")  # above the 7.5 Hz Nyquist rate of 15 fps
     caplog.clear()
