@@ -276,7 +276,8 @@ def test_stop_signals_at_any_point_leave_the_earlier_dataset_and_nothing_else(
         assert len(errors) == 1 and f"interrupted ({signum.name})" in errors[0], f"{point}: {stderr[-3000:]}"
         assert "an existing dataset there is unchanged" in errors[0] or "nothing was written" in errors[0]
         assert "Traceback" not in stderr, stderr[-3000:]
-        assert (root / "meta" / "info.json").read_text() == info and _hidden(root.parent) == [], point
+        assert (root / "meta" / "info.json").read_text() == info, point
+        assert _hidden(root.parent) == [], f"{point}: {stderr[-3000:]}"
     _load(root)
 
 
