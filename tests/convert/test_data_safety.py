@@ -393,7 +393,15 @@ def test_a_recording_truncated_during_the_conversion_is_a_clear_error(
     root = tmp_path / "out" / "ds"
     run = Run(["--bag", str(bag), "--landmarks", str(converted_dataset.landmarks), "--repo-id", "t/x",
                "--root", str(root)])
-    assert run.wait_for(lambda: str(bag) in Path(f"/proc/{run.proc.pid}/maps").read_text())
+
+    def maps_it(pid: int) -> bool:
+        try:
+            return str(bag) in Path(f"/proc/{pid}/maps").read_text()
+        except FileNotFoundError:
+            return False
+
+    # both processes read it: pass 1 in this one, the video in the writer (old code: SIGBUS, exit 135)
+    assert run.wait_for(lambda: maps_it(run.proc.pid) and any(maps_it(pid) for pid in run.children))
     truncated = threading.Thread(target=os.truncate, args=(bag, bag.stat().st_size // 2))
     truncated.start()
     code, stderr = run.finish()
