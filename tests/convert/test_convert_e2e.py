@@ -206,9 +206,12 @@ def test_bad_inputs_exit_nonzero_and_leave_nothing(
         (sdk_bag, root, "no hand was detected in any of its 1 frames", sdk_bag),
         (sdk_bag, blocker / "ds", "cannot create the dataset's parent folder", blocker),
     )
+    six_fps = tmp_path / "six_fps.yaml"  # the SDK bag runs at 6 fps: cutoffs below its 3 Hz Nyquist rate
+    six_fps.write_text("landmark_smoothing: {cutoff_hz: 2.0}\njoint_smoothing: {cutoff_hz: 2.0}\n")
     for bag, out, problem, named in cases:
         caplog.clear()
-        assert main(["--bag", str(bag), "--repo-id", "t/x", "--root", str(out), "--no-progress"]) == 1
+        args = ["--bag", str(bag), "--repo-id", "t/x", "--root", str(out), "--config", str(six_fps)]
+        assert main([*args, "--no-progress"]) == 1
         errors = " ".join(r.getMessage() for r in caplog.records if r.levelname == "ERROR")
         assert problem in errors.lower() and str(named) in errors, errors
         assert not root.exists() and _leftovers(tmp_path) == []
