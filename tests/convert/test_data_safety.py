@@ -265,9 +265,11 @@ def test_stop_signals_at_any_point_leave_the_earlier_dataset_and_nothing_else(
     hand in this rendering, so an uninterrupted run would fail after pass 1). Runs go one point after
     the other, each over the same earlier dataset with --overwrite. ≈ 35 s per signal here."""
     root, info = earlier
+    one_detector = root.parent / "one_detector.yaml"  # MediaPipe starts as usual, at half the CPU
+    one_detector.write_text("observe: {detect_workers: 1}\n")
     for point, reached in POINTS.items():
         run = Run(["--bag", str(converted_dataset.bag), "--repo-id", "t/x", "--root", str(root),
-                   "--overwrite"])
+                   "--overwrite", "--config", str(one_detector)])
         assert run.wait_for(partial(reached, run, root)), f"{point}: the run ended before it ({run.finish()})"
         run.proc.send_signal(signum)
         code, stderr = run.finish()
