@@ -265,9 +265,11 @@ def test_stop_signals_at_any_point_leave_the_earlier_dataset_and_nothing_else(
     hand in this rendering, so an uninterrupted run would fail after pass 1). Runs go one point after
     the other, each over the same earlier dataset with --overwrite. ≈ 35 s per signal here."""
     root, info = earlier
+    one_detector = root.parent / "one_detector.yaml"  # MediaPipe starts as usual, at half the CPU
+    one_detector.write_text("observe: {detect_workers: 1}\n")
     for point, reached in POINTS.items():
         run = Run(["--bag", str(converted_dataset.bag), "--repo-id", "t/x", "--root", str(root),
-                   "--overwrite"])
+                   "--overwrite", "--config", str(one_detector)])
         assert run.wait_for(partial(reached, run, root)), f"{point}: the run ended before it ({run.finish()})"
         run.proc.send_signal(signum)
         code, stderr = run.finish()
@@ -276,7 +278,8 @@ def test_stop_signals_at_any_point_leave_the_earlier_dataset_and_nothing_else(
         assert len(errors) == 1 and f"interrupted ({signum.name})" in errors[0], f"{point}: {stderr[-3000:]}"
         assert "an existing dataset there is unchanged" in errors[0] or "nothing was written" in errors[0]
         assert "Traceback" not in stderr, stderr[-3000:]
-        assert (root / "meta" / "info.json").read_text() == info and _hidden(root.parent) == [], point
+        assert (root / "meta" / "info.json").read_text() == info, point
+        assert _hidden(root.parent) == [], f"{point}: {stderr[-3000:]}"
     _load(root)
 
 
@@ -392,7 +395,15 @@ def test_a_recording_truncated_during_the_conversion_is_a_clear_error(
     root = tmp_path / "out" / "ds"
     run = Run(["--bag", str(bag), "--landmarks", str(converted_dataset.landmarks), "--repo-id", "t/x",
                "--root", str(root)])
-    assert run.wait_for(lambda: str(bag) in Path(f"/proc/{run.proc.pid}/maps").read_text())
+
+    def maps_it(pid: int) -> bool:
+        try:
+            return str(bag) in Path(f"/proc/{pid}/maps").read_text()
+        except FileNotFoundError:
+            return False
+
+    # both processes read it: pass 1 in this one, the video in the writer (old code: SIGBUS, exit 135)
+    assert run.wait_for(lambda: maps_it(run.proc.pid) and any(maps_it(pid) for pid in run.children))
     truncated = threading.Thread(target=os.truncate, args=(bag, bag.stat().st_size // 2))
     truncated.start()
     code, stderr = run.finish()
