@@ -24,11 +24,12 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, window_median
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig
 from lerobot_handshadow.convert.hands.chunked import ChunkedDetection, ChunkStats
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
-from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus, fit_hands
+from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus
+from lerobot_handshadow.convert.lift.hands import lift_hands
 from lerobot_handshadow.convert.recording.base import Recording
 from lerobot_handshadow.convert.recording.prefetch import prefetch
 from lerobot_handshadow.convert.recording.timeline import TimelineReport
@@ -145,39 +146,23 @@ def _lift(
 ) -> None:
     """Align and lift the chosen hands of ``batch`` (frame, followed hand, any hand detected; in
     timeline order), append each frame's row to ``columns``, call ``on_frame``, and empty ``batch``."""
-    intr = recording.color_intrinsics
     depths = [frame.depth_raw for frame, hand, _ in batch if hand is not None]
-    uvs = [hand.uv_px for _, hand, _ in batch if hand is not None]
-    w = deproject.window_px
-    windows = recording.aligner.align_window_stacks(depths, np.stack(uvs), w) if uvs else None
-    fitted = None
-    if lift.method == "fit" and uvs:
-        hands = [hand for _, hand, _ in batch if hand is not None]
-        world = np.stack([np.full((NUM_LANDMARKS, 3), np.nan) if h.p_world_m is None else h.p_world_m
-                          for h in hands])
-        z_m = window_median(windows.reshape(-1, w * w), deproject).reshape(len(hands), NUM_LANDMARKS)
-        fitted = fit_hands(np.stack(uvs), world, z_m, intr, lift)
-    k = 0
+    hands = [hand for _, hand, _ in batch if hand is not None]
+    lifted = iter(())
+    if hands:
+        uvs = np.stack([hand.uv_px for hand in hands])
+        windows = recording.aligner.align_window_stacks(depths, uvs, deproject.window_px)
+        worlds = [hand.p_world_m for hand in hands]
+        lifted = iter(lift_hands(uvs, worlds, windows, recording.color_intrinsics, deproject, lift))
     for frame, hand, seen in batch:
         uv = np.full((NUM_LANDMARKS, 2), np.nan)
         p_cam = np.full((NUM_LANDMARKS, 3), np.nan)
-        ok = np.zeros(NUM_LANDMARKS, dtype=bool)
+        valid = ok = np.zeros(NUM_LANDMARKS, dtype=bool)
         residual = np.full(NUM_LANDMARKS, np.nan)
-        accepted, status, used_fit = False, LiftStatus.NO_HAND, False
+        accepted, status = False, LiftStatus.NO_HAND
         if hand is not None:
             uv = hand.uv_px
-            p_cam, ok, accepted = deproject_landmarks(uv, windows[k], intr, deproject)
-            status = LiftStatus.OK if accepted else LiftStatus.NO_DEPTH
-            if fitted is not None:
-                status = LiftStatus(fitted.status[k])
-            used_fit = fitted is not None and status != LiftStatus.NO_SHAPE
-            if used_fit:
-                # The fit decides (a rejected fit is no hand, not the deprojection's guess).
-                accepted = status == LiftStatus.OK
-                p_cam, ok, residual = fitted.p_cam_m[k], fitted.consistent[k], fitted.residual_m[k]
-            k += 1
-        # fit: every landmark of an accepted hand has a position; ok = its own depth agreed.
-        valid = np.isfinite(p_cam[:, 0]) if used_fit else ok
+            p_cam, valid, accepted, status, ok, residual = next(lifted)
         row = (frame.t_s, frame.t_color_s, frame.t_depth_s, uv, hand is not None, p_cam, valid,
                accepted, seen, status, ok, residual)
         for key, value in zip(columns, row, strict=True):

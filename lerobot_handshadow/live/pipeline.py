@@ -1,7 +1,8 @@
 """One camera frame → one follower action, with the converter's stages (no thread, no device).
 
 Per frame: detection (MediaPipe VIDEO mode, or a landmark file) → hand selection → lifting (depth
-aligned in the landmark windows, deprojected: :func:`lift_landmarks`) → causal one-euro filter on the
+aligned in the landmark windows, then the converter's ``lift`` method: :func:`lift_landmarks`) →
+causal one-euro filter on the
 3-D landmarks (camera frame) → camera → base → gripper target (clamped into the workspace box) →
 IK warm-started from the last solution → gripper angle → follower units. Each stage is timed.
 """
@@ -17,11 +18,13 @@ import numpy as np
 from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.depth.align import DepthAligner
-from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, DeprojectedHand, deproject_landmarks
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
+from lerobot_handshadow.convert.lift import LiftConfig
+from lerobot_handshadow.convert.lift.hands import LiftedHand, lift_hands
 from lerobot_handshadow.convert.retarget.filters import OneEuroFilter
 from lerobot_handshadow.convert.retarget.gripper import GripperEstimator
 from lerobot_handshadow.convert.retarget.hand_pose import gripper_target_from_landmarks
@@ -36,13 +39,15 @@ STAGES: tuple[str, ...] = ("wait", "detect", "select", "lift", "filter", "target
 
 
 def lift_landmarks(
-    aligner: DepthAligner, hand: HandDetection, depth_raw: np.ndarray, deproject: DeprojectConfig
-) -> DeprojectedHand:
+    aligner: DepthAligner, hand: HandDetection, depth_raw: np.ndarray, deproject: DeprojectConfig,
+    lift: LiftConfig,
+) -> LiftedHand:
     """The followed hand's pixels + the frame's raw depth → camera-frame landmarks (m), validity and
-    acceptance: depth aligned to colour in the landmark windows only, then deprojected. The one place
-    the live path lifts (switch here to the converter's lifting stage)."""
+    acceptance: depth aligned to colour in the landmark windows only, then lifted exactly as the
+    converter's pass 1 lifts (:func:`~lerobot_handshadow.convert.lift.hands.lift_hands`)."""
     windows_m = aligner.align_window_stack(depth_raw, hand.uv_px, deproject.window_px)
-    return deproject_landmarks(hand.uv_px, windows_m, aligner.color_intr, deproject)
+    intr = aligner.color_intr
+    return lift_hands(hand.uv_px[None], [hand.p_world_m], windows_m[None], intr, deproject, lift)[0]
 
 
 def make_detector(config: ConvertConfig, landmarks: str | None) -> HandDetector:
@@ -145,7 +150,7 @@ class LivePipeline:
         uv_px = grid + np.array([intr.cx, intr.cy])
         hand = HandDetection(uv_px=uv_px, presence=np.ones(len(grid)), handedness="Right", score=1.0)
         depth_raw = np.full(depth_shape, round(0.5 / self.aligner.depth_units_m), dtype=np.uint16)
-        lift_landmarks(self.aligner, hand, depth_raw, self.config.deproject)
+        lift_landmarks(self.aligner, hand, depth_raw, self.config.deproject, self.config.lift)
         solve_ik(self.chain, self.chain.fk(self.q_rad), self.q_rad, self.config.ik)
 
     def restart(self, detector: HandDetector) -> None:
@@ -172,7 +177,7 @@ class LivePipeline:
         sample = LiveSample(t_frame_s, t_arrival_s, None, lat)
         if hand is None:
             return self._done(sample, t2)
-        lifted = lift_landmarks(self.aligner, hand, depth_raw, self.config.deproject)
+        lifted = lift_landmarks(self.aligner, hand, depth_raw, self.config.deproject, self.config.lift)
         t3 = time.perf_counter()
         lat["lift"] = t3 - t2
         if not lifted.accepted:

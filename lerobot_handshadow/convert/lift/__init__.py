@@ -7,7 +7,8 @@ per-landmark consistency flag (its own depth agreed with the fitted hand), a dep
 per-frame :class:`LiftStatus`. :class:`LiftConfig` (``lift:`` in the YAML) selects the fit or the
 paper's per-landmark deprojection (``method: depth``).
 
-Modules: :mod:`.config_lift` (the configuration and the surface offsets), :mod:`.fit` (the fit).
+Modules: :mod:`.config_lift` (the configuration and the surface offsets), :mod:`.fit` (the fit),
+:mod:`.hands` (the configured method on a batch of hands: what pass 1 and the live mode call).
 """
 
 from lerobot_handshadow.convert.lift.config_lift import LiftConfig
