@@ -12,13 +12,15 @@ import cv2
 import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.motors import MotorNormMode
+from lerobot_units import lerobot_actions
 
 from lerobot_handshadow.convert.__main__ import collect_bags, main
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.pipeline import convert_recordings
 from lerobot_handshadow.convert.recording.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
-from lerobot_handshadow.robot.so101 import ACTION_NAMES, ActionUnits, action_limits, joints_to_action
+from lerobot_handshadow.robot.so101 import ACTION_NAMES, action_limits
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 REPO = Path(__file__).resolve().parents[2]
@@ -37,7 +39,7 @@ def _table(root: Path, repo_id: str) -> tuple[LeRobotDataset, np.ndarray, np.nda
 def test_actions_match_the_ground_truth_trajectory(converted_dataset) -> None:
     traj, truth = converted_dataset.trajectory, converted_dataset.truth
     _, action, state = _table(converted_dataset.root, converted_dataset.repo_id)
-    expected = joints_to_action(truth.q_rad, truth.gripper_rad)[traj.keep]
+    expected = lerobot_actions(truth.q_rad, truth.gripper_rad)[traj.keep]  # LeRobot's _normalize
     assert traj.keep.mean() > 0.95  # the scripted hand stays in view
     error = np.abs(action - expected)
     assert np.all(np.median(error[:, :5], axis=0) < 0.5), np.median(error, axis=0)  # degrees
@@ -286,8 +288,8 @@ def test_cli_replays_landmarks_with_the_paper_config(converted_dataset, tmp_path
     _, action, _ = _table(root, "t/paper")
     assert np.isfinite(action).all() and np.abs(action).max() <= 100.0 + 1e-3
     traj = Trajectory.load(root / "meta" / "handshadow" / "episode_000000.npz")
-    expected = joints_to_action(traj.q_rad, traj.gripper_rad, ActionUnits.RANGE_M100_100)[traj.keep]
-    np.testing.assert_allclose(action, expected, atol=1e-3)  # the paper's [-100, 100] units
+    expected = lerobot_actions(traj.q_rad, traj.gripper_rad, MotorNormMode.RANGE_M100_100)[traj.keep]
+    np.testing.assert_allclose(action, expected, atol=0.1)  # the paper's [-100, 100] units, ±1 tick
     assert "units: range_m100_100" in (root / "meta" / "handshadow" / "config.yaml").read_text()
 
 
