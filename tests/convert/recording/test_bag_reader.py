@@ -38,8 +38,7 @@ def test_real_bag_intrinsics_units_and_streams(sdk_bag: Path) -> None:
     with open_recording(sdk_bag) as rec:
         c, d = rec.color_intrinsics, rec.depth_intrinsics
         assert (c.width, c.height, d.width, d.height) == (640, 480, 640, 480)
-        np.testing.assert_allclose([c.fx, c.fy, c.cx, c.cy], [613.20, 613.42, 319.94, 239.18], atol=0.01)
-        np.testing.assert_allclose([d.fx, d.fy, d.cx, d.cy], [390.43, 390.43, 331.39, 242.19], atol=0.01)
+        # the values: test_extrinsics_reference.py, against rosbags' decoding of camera_info
         assert d.fx == d.fy
         assert c.model == d.model == "brown_conrady" and not c.has_distortion
         assert rec.depth_units_m == pytest.approx(0.001, rel=1e-6)
@@ -59,8 +58,7 @@ def test_real_bag_depth_statistics_and_alignment(sdk_bag: Path) -> None:
     raw = frame.depth_raw
     assert raw is not None and raw.shape == (480, 640) and raw.dtype == np.uint16
     valid = raw > 0
-    assert valid.mean() == pytest.approx(0.93, abs=0.01)
-    assert np.median(raw[valid]) * 0.001 == pytest.approx(1.47, abs=0.01)
+    assert 0.5 < valid.mean() < 1.0  # bit for bit against rosbags: test_extrinsics_reference.py
     assert frame.color_rgb.shape == (480, 640, 3) and frame.color_rgb.dtype == np.uint8
     aligned = frame.depth_m
     assert aligned is not None and aligned.shape == frame.color_rgb.shape[:2] and aligned.dtype == np.float32
