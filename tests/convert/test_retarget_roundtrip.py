@@ -128,29 +128,38 @@ def _run(px_noise: float = 0.0, depth_noise: float = 0.0, seed: int = 0) -> dict
 
 
 def test_noise_free_round_trip_recovers_the_script() -> None:
+    """Bounds ~2x the values measured on this deterministic script (121 frames, issue 22):
+    medians joint 0.0080°, FK vs target 0.013 mm, FK vs truth 0.017 mm, orientation 0.0135°,
+    gripper 1e-14 units; on the 85 frames that see every landmark they read (70 %): max joint
+    0.24°, FK vs truth 0.086 mm, gripper 7e-14. The 36 occluded frames read the occluder's depth
+    (a real camera's failure too): median worst joint 0.20°, FK vs truth 0.59 mm, but 10 of them
+    are off by > 1° / > 5 mm (up to 75.7°, 86.9 mm): bounded by count."""
     r = _run()
     assert r["found"].all() and r["reachable"].all()
-    assert np.median(r["joint_err_deg"]) < 0.5
-    assert np.median(r["fk_vs_target_mm"]) < 0.5
-    assert np.median(r["fk_vs_truth_mm"]) < 0.5
-    assert np.median(r["orientation_err_deg"]) < 0.5
-    assert np.median(r["gripper_err_units"]) < 2.0
-    # Frames where every landmark that is read can be seen are exact; the others see the occluder's
-    # depth (a real camera's failure too) and must be a minority.
+    assert np.median(r["joint_err_deg"]) < 0.02
+    assert np.median(r["fk_vs_target_mm"]) < 0.03
+    assert np.median(r["fk_vs_truth_mm"]) < 0.04
+    assert np.median(r["orientation_err_deg"]) < 0.03
+    assert np.median(r["gripper_err_units"]) < 1e-6
     seen = ~r["occluded"]
-    assert seen.mean() > 0.5
+    assert seen.mean() > 0.65
     assert r["joint_err_deg"][seen].max() < 0.5
-    assert r["fk_vs_truth_mm"][seen].max() < 0.5
-    assert r["gripper_err_units"][seen].max() < 2.0
+    assert r["fk_vs_truth_mm"][seen].max() < 0.2
+    assert r["gripper_err_units"][seen].max() < 1e-6
+    worst_occluded = r["joint_err_deg"][~seen].max(axis=1)
+    assert np.median(worst_occluded) < 0.4 and np.median(r["fk_vs_truth_mm"][~seen]) < 1.2
+    assert (worst_occluded > 1.0).sum() <= 12 and (r["fk_vs_truth_mm"][~seen] > 5.0).sum() <= 12
 
 
 @pytest.mark.parametrize("px_noise", [1.0, 3.0])
 def test_noisy_round_trip_degrades_gracefully(px_noise: float) -> None:
-    """Measured, not tuned: with 1–3 px landmark noise and 1 % depth noise the pipeline stays on the
-    script (loose bounds; the report lists the numbers)."""
+    """1–3 px landmark noise and 1 % depth noise (seed 0). Measured (issue 22) at 1 px / 3 px:
+    median FK vs truth 1.93 / 4.44 mm, orientation 1.68 / 5.02°, gripper 0.67 / 6.33 units; every
+    frame found. Bounds ~2x those."""
+    bounds = {1.0: (4.0, 3.5, 1.4), 3.0: (9.0, 10.0, 13.0)}[px_noise]
     r = _run(px_noise=px_noise, depth_noise=0.01)
     assert r["found"].mean() > 0.95
     ok = r["found"]
-    assert np.median(r["fk_vs_truth_mm"][ok]) < 5.0 * px_noise + 5.0
-    assert np.median(r["orientation_err_deg"][ok]) < 10.0 * px_noise
-    assert np.median(r["gripper_err_units"]) < 5.0 * px_noise
+    assert np.median(r["fk_vs_truth_mm"][ok]) < bounds[0]
+    assert np.median(r["orientation_err_deg"][ok]) < bounds[1]
+    assert np.median(r["gripper_err_units"]) < bounds[2]
