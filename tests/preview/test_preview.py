@@ -115,7 +115,8 @@ def test_preview_mp4_has_every_frame_and_the_robot_panel_follows_the_joints(
     assert report.frame_size_wh == (3 * W, H)
     video = _read_mp4(tmp_path / "moving.mp4")
     assert video.shape == (N_FRAMES, H, 3 * W, 3)
-    assert np.all(report.tracking_max_deg < 1.0), report.summary()  # 240 Hz physics keeps up in real time
+    # 240 Hz physics keeps up in real time: measured max 0.097° (arm), 0.132° (gripper) (issue 22)
+    assert np.all(report.tracking_max_deg < 0.25), report.summary()
 
     still_root = tmp_path / "still"
     q, g = smooth_trajectory(N_FRAMES, FPS)
@@ -215,7 +216,6 @@ def test_bag_without_a_hand_is_a_clear_error(
     sdk_bag: Path, hand_model_path: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     """``--bag`` runs the converter's detection on the real SDK recording (an office, no hand)."""
-    pytest.importorskip("lerobot_handshadow.convert.pipeline", reason="converter pipeline incomplete")
     out = tmp_path / "bag.mp4"
     assert preview_main(["--bag", str(sdk_bag), "--out", str(out), "--no-progress"]) == 1
     assert "no hand was detected" in caplog.text
