@@ -15,6 +15,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.motors import MotorNormMode
 from lerobot_units import lerobot_actions
 
+from lerobot_handshadow.camera.model import load_camera_model
 from lerobot_handshadow.convert.__main__ import collect_bags, main
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.pipeline import convert_recordings
@@ -187,6 +188,21 @@ def test_real_hand_video_through_mediapipe(hand_video: Path, hand_model_path: Pa
     _, action, _ = _table(root, "local/hand_video")
     assert len(action) >= 0.9 * 90 and np.isfinite(action).all()
     assert np.ptp(action[:, 5]) > 10.0  # the hand goes from open palm to pinch: the gripper moves
+    # The pose, against the detected hand in the image (issue 22, measured on the first 90 frames:
+    # tool point inside the landmarks' box ± 20 px in 96.7 % of frames; the projected jaw axis along
+    # thumb MCP → index MCP, median 0.23°, max 4.4°; the open palm opens the gripper, 73.7-74.5).
+    traj = Trajectory.load(root / "meta" / "handshadow" / "episode_000000.npz")
+    camera = load_camera_model(root / "meta" / "handshadow" / "camera.json")
+    ok = traj.target_valid & traj.keep
+    T, uv = traj.target_pose_base[ok], traj.uv_px[ok]
+    origin = camera.project(T[:, :3, 3])
+    inside = np.all((origin >= uv.min(axis=1) - 20) & (origin <= uv.max(axis=1) + 20), axis=1)
+    assert inside.mean() > 0.9, inside.mean()
+    jaw = camera.project(T[:, :3, 3] + 0.05 * T[:, :3, 0]) - origin
+    knuckles = uv[:, 5] - uv[:, 2]
+    cos = np.sum(jaw * knuckles, 1) / np.linalg.norm(jaw, axis=1) / np.linalg.norm(knuckles, axis=1)
+    assert np.degrees(np.median(np.arccos(np.clip(cos, -1, 1)))) < 1.0
+    assert np.median(traj.action[ok][:45, 5]) > 60.0  # open palm: gripper open
 
 
 def _leftovers(folder: Path) -> list[str]:
