@@ -1,10 +1,10 @@
 """Plant targeted single errors in a copy of the repository and show which test catches each.
 
-Not part of the default test run (it runs the selected test files once per mutation, ~20 min on
-2 cores). Each mutation replaces one exact line fragment (or one per file for the paired writer +
-reader errors) in a temporary copy of the working tree; the script refuses a stale mutation whose
-text is no longer found exactly once. First the selected tests run on the unmutated copy (they must
-pass), then once per mutation; a mutation is *caught* when at least one of its tests fails.
+Not part of the default test run: it runs the selected test files once per mutation (~45 min on
+a loaded 2-core machine). Each mutation replaces one exact line fragment (one per file for the
+paired writer + reader errors) in a temporary copy of the working tree; the script refuses a stale
+mutation whose text is no longer found exactly once. First the selected tests run on the unmutated
+copy (they must pass), then once per mutation; a mutation is *caught* when one of its tests fails.
 
     python scripts/mutation_check.py [--only NAME ...] [--markdown docs/mutation_check.md]
 """
@@ -264,6 +264,18 @@ MUTATIONS = (
             ),
         ),
         ("tests/robot/test_replay_units.py", "tests/robot/test_handshadow_teleop.py"),
+    ),
+    Mutation(
+        "ik-tolerance-4x",
+        "IK stops 0.4 mm from the target (tol_m 1e-4 → 4e-4): within the old 0.5 mm round-trip bounds",
+        ((f"{PKG}/robot/ik.py", "tol_m: float = 1e-4", "tol_m: float = 4e-4"),),
+        ("tests/convert/test_retarget_roundtrip.py",),
+    ),
+    Mutation(
+        "sim-physics-60hz",
+        "preview / sim physics at 60 Hz instead of 240 Hz (slower tracking, within the old 1° bound)",
+        ((f"{PKG}/robot/sim_config.py", "physics_hz: float = 240.0", "physics_hz: float = 60.0"),),
+        ("tests/preview/test_preview.py -k mp4_has_every",),
     ),
     Mutation(
         "not-atomic",
