@@ -230,15 +230,14 @@ def test_record_in_simulation_tracks_the_converted_actions(
     assert np.abs(states[0]).max() < 0.5
     assert np.abs(states[LEAD_IN] - source_actions[0]).max() < 1.0
     # ...and during playback the state read one frame later tracks each action.
-    error = (
-        states[LEAD_IN + 1 : LEAD_IN + len(source_actions) + 1]
-        - actions[LEAD_IN : LEAD_IN + len(source_actions)]
-    )
+    n = min(len(source_actions), len(states) - LEAD_IN - 1)  # a loaded machine may record one frame less
+    error = states[LEAD_IN + 1 : LEAD_IN + n + 1] - actions[LEAD_IN : LEAD_IN + n]
     rms, worst = np.sqrt(np.mean(error**2, axis=0)), np.abs(error).max(axis=0)
     print("so101_sim tracking error after 1/fps (action units: deg, gripper 0-100):")
     for name, r, w in zip(ACTION_NAMES, rms, worst, strict=True):
         print(f"  {name:18s} rms {r:.3f}  max {w:.3f}")
-    assert worst.max() < 1.5
+    # measured (issue 22): max 0.027° (wrist_flex) on the arm, 0.032 on the gripper; bounds ~2x
+    assert worst[:5].max() < 0.06 and worst[5] < 0.07, worst
 
 
 def test_servo_profile_needs_a_connected_follower(tmp_path: Path) -> None:
