@@ -227,6 +227,7 @@ def _jaw_hand(urdf: Urdf, T_base_tool: np.ndarray, gripper_rad: float) -> np.nda
 WORDS = {
     # name: (tool axes x, y, z in the base frame as the words give them, expected wrist roll deg)
     "handshake, thumb up, pointing forward": (np.column_stack([-Z, Y, X]), 0.0),
+    # (hand_pose's docstring says −90° here; the URDF and PyBullet put the moving jaw on the left at +90°)
     "palm down, thumb left, pointing forward": (np.column_stack([-Y, -Z, X]), 90.0),
     "pointing down at the table, palm to the robot, thumb left": (np.column_stack([-Y, -X, -Z]), None),
 }
@@ -326,7 +327,7 @@ def test_thumbs_up_puts_the_thumb_on_the_upper_jaw(thumbs_up: tuple[Path, Path])
     strict=True,
     reason=(
         "hand_pose's docstring: a thumb-up handshake asks for wrist roll ≈ 0. On MediaPipe's real thumbs-up "
-        "landmarks it asks for roll +76.5° with the approach 66° off the fist's direction: e1 (thumb MCP → "
+        "landmarks it asks for roll +76.5° with the approach 69° off the fist's direction: e1 (thumb MCP → "
         "index MCP) of a real hand runs mostly along the fingers, not across them. Issue 22 report."
     ),
 )
