@@ -14,11 +14,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fake_feetech_serial import ADDR, ServoChain
+from lerobot.datasets import LeRobotDataset
 from lerobot.motors import MotorNormMode
 from lerobot.robots.so_follower import SOFollower, SOFollowerRobotConfig
 from lerobot.teleoperators.utils import make_teleoperator_from_config
@@ -29,6 +33,7 @@ from lerobot_handshadow.robot.config_handshadow import HandshadowConfig
 
 P_COEFFICIENT, D_COEFFICIENT, I_COEFFICIENT, OPERATING_MODE = 21, 22, 23, 33
 N = 20
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _source_actions() -> np.ndarray:
@@ -107,3 +112,92 @@ def test_replay_writes_the_expected_servo_ticks(tmp_path: Path, use_degrees: boo
     # the present position read back through LeRobot's normalisation is the previous action (±1 tick)
     np.testing.assert_allclose(np.array(observed)[1:], actions, atol=0.2)
     assert all(servos.byte(i, ADDR["Torque_Enable"]) == 0 for i in range(1, 7))  # torque off at disconnect
+
+
+@pytest.mark.slow
+def test_lerobot_record_replays_through_the_real_bus(tmp_path: Path) -> None:
+    """The real ``lerobot-record`` CLI, ``--robot.type=so101_follower``, only ``serial.Serial`` faked
+    (``tests/launchers/record_fake_serial.py``): each recorded frame's goal ticks are the physical
+    ticks of the teleoperator's programme (first action held through the lead-in, then the
+    source, then the last held), and ``observation.state`` is what LeRobot read back."""
+    fps, lead_in_s = 15, 0.2
+    actions = _source_actions()[:15]
+    make_source_dataset(tmp_path / "src", fps=fps, image_hw=None, actions=[actions])
+    calibration = calibrated_bus(MotorNormMode.DEGREES).calibration
+    (tmp_path / "cal").mkdir()
+    (tmp_path / "cal" / "arm.json").write_text(
+        json.dumps({m: dataclasses.asdict(c) for m, c in calibration.items()})
+    )
+    first_ticks = 2048 + actions[0] * 4096 / 360  # start where the first action is (no lead-in travel)
+    servos = {
+        i + 1: [
+            calibration[m].range_min,
+            calibration[m].range_max,
+            round(float(first_ticks[i])) if i < 5 else 2048,
+        ]
+        for i, m in enumerate(MOTOR_NAMES)
+    }
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(
+        PYTHONPATH=str(REPO),
+        HF_HUB_OFFLINE="1",
+        HF_DATASETS_OFFLINE="1",
+        HF_LEROBOT_HOME=str(tmp_path / "hf"),
+        HANDSHADOW_SERVOS=json.dumps(servos),
+        HANDSHADOW_SERVO_LOG=str(tmp_path / "servos.json"),
+    )
+    flags = [
+        "--robot.type=so101_follower",
+        "--robot.port=/dev/ttyACM_fake",
+        "--robot.id=arm",
+        "--robot.cameras={}",
+        f"--robot.calibration_dir={tmp_path / 'cal'}",
+        "--teleop.type=handshadow",
+        "--teleop.repo_id=local/handshadow_source",
+        f"--teleop.root={tmp_path / 'src'}",
+        f"--teleop.lead_in_s={lead_in_s}",
+        "--teleop.max_step=200",
+        f"--teleop.fps={fps}",
+        "--dataset.repo_id=local/replayed",
+        f"--dataset.root={tmp_path / 'out'}",
+        f"--dataset.fps={fps}",
+        f"--dataset.episode_time_s={lead_in_s + len(actions) / fps + 0.3}",
+        "--dataset.num_episodes=1",
+        "--dataset.push_to_hub=false",
+        "--dataset.single_task=replay",
+        "--play_sounds=false",
+    ]
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "tests" / "launchers" / "record_fake_serial.py"), *flags],
+        cwd=tmp_path,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    log = json.loads((tmp_path / "servos.json").read_text())
+    goals = np.array([[g[str(i + 1)] for i in range(6)] for g in log["goals"]], dtype=np.float64)
+    table = LeRobotDataset("local/replayed", root=tmp_path / "out").hf_dataset.with_format("numpy")
+    recorded, state = (
+        np.asarray(table["action"], np.float64),
+        np.asarray(table["observation.state"], np.float64),
+    )
+    lead_in = round(lead_in_s * fps)
+    assert len(goals) == len(recorded) >= lead_in + len(actions), (len(goals), len(recorded))
+    programme = np.vstack(
+        [
+            np.repeat(actions[:1], lead_in, 0),
+            actions,
+            np.repeat(actions[-1:], len(goals) - lead_in - len(actions), 0),
+        ]
+    )
+    lo = np.array([calibration[m].range_min for m in MOTOR_NAMES], dtype=np.float64)
+    hi = np.array([calibration[m].range_max for m in MOTOR_NAMES], dtype=np.float64)
+    expected = np.c_[2048 + programme[:, :5] * 4096 / 360, lo[5] + programme[:, 5] / 100.0 * (hi[5] - lo[5])]
+    assert np.abs(goals - expected).max() <= 1.5, np.abs(goals - expected).max(axis=0)
+    np.testing.assert_allclose(recorded, programme, atol=1e-4)
+    np.testing.assert_allclose(state[1:], programme[:-1], atol=0.2)  # read back through LeRobot's bus
+    for registers in log["registers"].values():
+        assert (registers[P_COEFFICIENT], registers[I_COEFFICIENT], registers[D_COEFFICIENT]) == (16, 0, 32)
