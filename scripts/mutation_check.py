@@ -329,7 +329,7 @@ def _pytest(copy: Path, selections: list[str]) -> tuple[int, list[str], float]:
             cmd += ["-k", args[1]]
         proc = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True, timeout=1800)
         code = max(code, proc.returncode)
-        failed += re.findall(r"^FAILED (\S+)", proc.stdout, flags=re.MULTILINE)
+        failed += re.findall(r"^FAILED (.+?)(?: - .*)?$", proc.stdout, flags=re.MULTILINE)
         if proc.returncode not in (0, 1):
             failed.append(f"{args[0]} (pytest exit {proc.returncode})")
     return code, failed, time.perf_counter() - t0
