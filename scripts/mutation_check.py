@@ -267,14 +267,14 @@ MUTATIONS = (
     ),
     Mutation(
         "ik-tolerance-4x",
-        "IK stops 0.4 mm from the target (tol_m 1e-4 → 4e-4): within the old 0.5 mm round-trip bounds",
+        "IK tol_m 1e-4 → 4e-4 (seen-frame max 0.33 mm: within the old 0.5 mm round-trip bounds)",
         ((f"{PKG}/robot/ik.py", "tol_m: float = 1e-4", "tol_m: float = 4e-4"),),
         ("tests/convert/test_retarget_roundtrip.py",),
     ),
     Mutation(
-        "sim-physics-60hz",
-        "preview / sim physics at 60 Hz instead of 240 Hz (slower tracking, within the old 1° bound)",
-        ((f"{PKG}/robot/sim_config.py", "physics_hz: float = 240.0", "physics_hz: float = 60.0"),),
+        "sim-physics-120hz",
+        "preview / sim physics at 120 Hz instead of 240 Hz (tracking max 0.67°: within the old 1° bound)",
+        ((f"{PKG}/robot/sim_config.py", "physics_hz: float = 240.0", "physics_hz: float = 120.0"),),
         ("tests/preview/test_preview.py -k mp4_has_every",),
     ),
     Mutation(
