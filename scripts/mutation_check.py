@@ -34,8 +34,9 @@ EXTRINSICS = "tests/convert/recording/test_extrinsics_reference.py"
 class Mutation:
     name: str
     what: str
-    patches: tuple[tuple[str, str, str], ...]
-    """(file, exact old text, new text)."""
+    patches: tuple
+    """Each ``(file, exact old text, new text)``, or a tuple of such alternatives (the first whose text
+    occurs exactly once is applied: the code before and after a refactor)."""
     tests: tuple[str, ...]
     """pytest node ids / files, optionally ``file::-k expr`` as ``(file, "-k", expr)`` joined by ' '."""
 
@@ -169,8 +170,8 @@ MUTATIONS = (
         (
             (
                 f"{PKG}/convert/recording/bag_writer.py",
-                "self._transform(self.depth_to_color))",
-                "self._transform(self.depth_to_color.inverse()))",
+                "self._transform(self.depth_to_color)",
+                "self._transform(self.depth_to_color.inverse())",
             ),
             (
                 f"{PKG}/convert/recording/bag_reader.py",
@@ -189,10 +190,17 @@ MUTATIONS = (
                 "x, y, z, w = quaternion_xyzw(transform.R)",
                 "x, y, z, w = quaternion_xyzw(transform.R.T)",
             ),
-            (
-                f"{PKG}/convert/recording/bag_reader.py",
-                "R = _rotation_from_quaternion(q.x, q.y, q.z, q.w)",
-                "R = _rotation_from_quaternion(q.x, q.y, q.z, q.w).T",
+            (  # alternatives: the reader before / after main's refactor
+                (
+                    f"{PKG}/convert/recording/bag_reader.py",
+                    "R = _rotation_from_quaternion(q.x, q.y, q.z, q.w)",
+                    "R = _rotation_from_quaternion(q.x, q.y, q.z, q.w).T",
+                ),
+                (
+                    f"{PKG}/convert/recording/bag_reader.py",
+                    "R = rotation_from_quaternion(q.x, q.y, q.z, q.w)",
+                    "R = rotation_from_quaternion(q.x, q.y, q.z, q.w).T",
+                ),
             ),
         ),
         (EXTRINSICS, "tests/convert/recording/test_bag_reader.py -k round_trip"),
@@ -233,8 +241,8 @@ MUTATIONS = (
         (
             (
                 f"{PKG}/robot/handshadow.py",
-                "self.units = ActionUnits.DEGREES if config.use_degrees else ActionUnits.RANGE_M100_100",
-                "self.units = ActionUnits.DEGREES",
+                "ActionUnits.DEGREES if config.use_degrees else ActionUnits.RANGE_M100_100",
+                "ActionUnits.DEGREES",
             ),
         ),
         ("tests/robot/test_replay_units.py",),
@@ -281,10 +289,17 @@ MUTATIONS = (
         "not-atomic",
         "a failed conversion leaves its partial dataset behind",
         (
-            (
-                f"{PKG}/convert/dataset/dataset_writer.py",
-                "    except BaseException:\n        shutil.rmtree(staging, ignore_errors=True)",
-                "    except BaseException:\n        pass",
+            (  # alternatives: before / after main's dataset_root.py
+                (
+                    f"{PKG}/convert/dataset/dataset_writer.py",
+                    "    except BaseException:\n        shutil.rmtree(staging, ignore_errors=True)",
+                    "    except BaseException:\n        pass",
+                ),
+                (
+                    f"{PKG}/convert/dataset/dataset_root.py",
+                    "err.written):\n            shutil.rmtree(path, ignore_errors=True)",
+                    "err.written):\n            pass",
+                ),
             ),
         ),
         (f"{E2E} -k leave",),
@@ -335,18 +350,21 @@ def _pytest(copy: Path, selections: list[str]) -> tuple[int, list[str], float]:
     return code, failed, time.perf_counter() - t0
 
 
+def _alternatives(patch: tuple) -> tuple[tuple[str, str, str], ...]:
+    return patch if isinstance(patch[0], tuple) else (patch,)
+
+
 def _apply(copy: Path, mutation: Mutation) -> dict[Path, str]:
     originals: dict[Path, str] = {}
-    for file, old, new in mutation.patches:
-        path = copy / file
-        text = originals.setdefault(path, path.read_text())
-        current = path.read_text()
-        if current.count(old) != 1:
-            raise SystemExit(
-                f"mutation {mutation.name}: {old!r} occurs {current.count(old)}× in {file}; update it"
-            )
-        path.write_text(current.replace(old, new))
-        originals[path] = text
+    for patch in mutation.patches:
+        for file, old, new in _alternatives(patch):
+            path = copy / file
+            if path.is_file() and path.read_text().count(old) == 1:
+                originals.setdefault(path, path.read_text())
+                path.write_text(path.read_text().replace(old, new))
+                break
+        else:
+            raise SystemExit(f"mutation {mutation.name}: {patch!r} does not occur exactly once; update it")
     return originals
 
 
@@ -384,7 +402,9 @@ def main(argv: list[str] | None = None) -> int:
             )
     lines = ["| # | planted error | file | caught | by (failing tests) |", "|---|---|---|---|---|"]
     for k, (m, caught, failed, _) in enumerate(rows, 1):
-        files = ", ".join(sorted({Path(f).name for f, _, _ in m.patches}))
+        files = ", ".join(
+            sorted({Path(p[0][0] if isinstance(p[0], tuple) else p[0]).name for p in m.patches})
+        )
         by = "<br>".join(f.replace("tests/", "") for f in failed[:4]) + (
             f" (+{len(failed) - 4})" if len(failed) > 4 else ""
         )
