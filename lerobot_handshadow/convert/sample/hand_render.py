@@ -185,6 +185,26 @@ class TexturedPlane:
     pattern: str = "plain"
     period_m: float = 0.05
     contrast: float = 0.15
+    decal: Decal | None = None
+    """A printed image lying on the plane (e.g. a marker board), drawn over the pattern."""
+
+
+@dataclass(frozen=True)
+class Decal:
+    """A grey image printed on a plane: texel ``[0, 0]``'s outer corner at ``origin_cam_m``, columns
+    along ``u_axis_cam``, rows along ``v_axis_cam`` (unit, in the plane), ``size_m`` = (width,
+    height) of the whole image. Pixels it covers are supersampled (``supersample``² rays each), so
+    its edges are anti-aliased like a camera's pixel area integration."""
+
+    texture: np.ndarray
+    """(H, W) uint8, 0 = ink, 255 = paper."""
+    origin_cam_m: tuple[float, float, float]
+    u_axis_cam: tuple[float, float, float]
+    v_axis_cam: tuple[float, float, float]
+    size_m: tuple[float, float]
+    paper_srgb: float = 0.90
+    ink_srgb: float = 0.08
+    supersample: int = 4
 
 
 @dataclass(frozen=True)
@@ -712,9 +732,10 @@ class HandRenderer:
                 continue
             p = rd[hit] * t[hit, None]
             normal = np.broadcast_to(n if plane.offset_m < 0.0 else -n, p.shape)  # faces the camera
-            self._bg_ambient[hit], self._bg_direct[hit] = self._shade(
-                self._plane_albedo(plane, p), normal, rd[hit]
-            )
+            albedo = self._plane_albedo(plane, p)
+            if plane.decal is not None:
+                self._apply_decal(plane, n, np.flatnonzero(hit), p, albedo)
+            self._bg_ambient[hit], self._bg_direct[hit] = self._shade(albedo, normal, rd[hit])
             self._bg_normal[hit] = normal
             t_best[hit] = t[hit]
         self._bg_t = t_best
@@ -729,6 +750,46 @@ class HandRenderer:
         depth = np.where(np.isfinite(t_best), t_best * rd[:, 2], 0.0)
         depth[depth > self.scene.max_depth_m] = 0.0
         self._bg_depth_m = depth.astype(np.float32)
+
+    def set_scene(self, scene: SceneConfig) -> None:
+        """Replace the static background (e.g. for a camera that moved: the planes are given in the
+        camera frame) and ray-cast it again (≈ 0.1 s at 640×480)."""
+        self.scene = scene
+        self._render_background()
+
+    def _apply_decal(
+        self, plane: TexturedPlane, n: np.ndarray, pix: np.ndarray, p_m: np.ndarray, albedo: np.ndarray
+    ) -> None:
+        """Overwrite ``albedo`` (linear, of the plane's hit pixels ``pix`` at points ``p_m``) where the
+        decal covers a pixel: the mean over ``supersample``² sub-pixel rays of the decal's (or, off its
+        edge, the plane's own) albedo."""
+        decal, intr = plane.decal, self.intrinsics
+        origin = np.asarray(decal.origin_cam_m)
+        u_axis, v_axis = np.asarray(decal.u_axis_cam), np.asarray(decal.v_axis_cam)
+        w_m, h_m = decal.size_m
+        margin = 0.02 * max(w_m, h_m)
+        s, t = (p_m - origin) @ u_axis, (p_m - origin) @ v_axis
+        near = (s > -margin) & (s < w_m + margin) & (t > -margin) & (t < h_m + margin)
+        if not near.any():
+            return
+        sel = pix[near]
+        k = decal.supersample
+        sub = (np.arange(k) + 0.5) / k - 0.5
+        du, dv = (g.ravel() for g in np.meshgrid(sub, sub))
+        u = (sel % intr.width)[:, None] + du
+        v = (sel // intr.width)[:, None] + dv
+        rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
+        points = rays * (plane.offset_m / (rays @ n))[:, None]
+        s, t = (points - origin) @ u_axis, (points - origin) @ v_axis
+        tex = decal.texture
+        inside = (s >= 0.0) & (s < w_m) & (t >= 0.0) & (t < h_m)
+        col = np.clip((s / w_m * tex.shape[1]).astype(np.int64), 0, tex.shape[1] - 1)
+        row = np.clip((t / h_m * tex.shape[0]).astype(np.int64), 0, tex.shape[0] - 1)
+        paper, ink = _srgb_to_linear(decal.paper_srgb), _srgb_to_linear(decal.ink_srgb)
+        printed = ink + (paper - ink) * (tex[row, col].astype(np.float64) / 255.0)
+        own = self._plane_albedo(plane, points)
+        sub_albedo = np.where(inside[:, None], printed[:, None], own)
+        albedo[near] = sub_albedo.reshape(len(sel), k * k, 3).mean(axis=1)
 
     @staticmethod
     def _plane_albedo(plane: TexturedPlane, p_m: np.ndarray) -> np.ndarray:
