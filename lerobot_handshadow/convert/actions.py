@@ -1,7 +1,9 @@
 """Offline retargeting of a whole hand track: landmarks (camera frame) → follower actions.
 
 Order (each step one stage module): bridge short gaps and smooth each landmark in 3-D in the
-camera frame → camera→base transform → gripper target pose per frame → IK (warm-started
+camera frame → camera→base transform (a moving camera, ``camera.mode: marker``: each frame's own
+transform first, then bridging and smoothing in the base frame; frames without a camera pose
+count as frames without a hand) → gripper target pose per frame → IK (warm-started
 frame to frame) → gripper angle → joint-space smoothing and velocity limits → gap policy
 (long gaps hold the last action; leading/trailing frames without an accepted hand are trimmed) →
 follower units.
@@ -9,11 +11,14 @@ follower units.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.observe import HandObservations
 from lerobot_handshadow.convert.recording.frame_gate import episode_frames
+from lerobot_handshadow.convert.retarget.camera_motion import CameraPoseTrack
 from lerobot_handshadow.convert.retarget.filters import smooth
 from lerobot_handshadow.convert.retarget.gaps import bridge_gaps
 from lerobot_handshadow.convert.retarget.gripper import gripper_angles, opening_angles
@@ -60,11 +65,27 @@ def hold_last(q6: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 
 def retarget(
-    obs: HandObservations, config: ConvertConfig, chain: SerialChain, cam_to_base: RigidTransform, fps: float
+    obs: HandObservations,
+    config: ConvertConfig,
+    chain: SerialChain,
+    cam_to_base: RigidTransform | CameraPoseTrack,
+    fps: float,
 ) -> Trajectory:
-    """Turn one recording's hand observations into a Trajectory with follower actions."""
-    p_cam, ok, bridged = bridge_and_smooth_landmarks(obs, config)
-    p_base = cam_to_base.apply(p_cam)
+    """Turn one recording's hand observations into a Trajectory with follower actions.
+
+    ``cam_to_base``: the fixed camera pose, or a moving camera's per-frame poses."""
+    if isinstance(cam_to_base, CameraPoseTrack):  # landmarks to the base frame frame by frame first
+        camera = cam_to_base
+        obs_base = replace(
+            obs, p_cam_m=camera.apply(obs.p_cam_m), hand_accepted=obs.hand_accepted & camera.valid
+        )
+        p_base, ok, bridged = bridge_and_smooth_landmarks(obs_base, config)
+        accepted = obs_base.hand_accepted
+    else:
+        camera = CameraPoseTrack.still(cam_to_base, len(obs.t_s))
+        p_cam, ok, bridged = bridge_and_smooth_landmarks(obs, config)
+        p_base = cam_to_base.apply(p_cam)
+        accepted = obs.hand_accepted
     targets = gripper_targets_from_landmarks(p_base, ok, config.hand_pose)
     T_target, target_valid = targets.T_base_tool, targets.valid
     phi_rad, _ = opening_angles(p_base, ok, config.gripper)
@@ -74,7 +95,7 @@ def retarget(
     q6_raw[~target_valid] = np.nan
     q6_smooth = smooth_joints(q6_raw, target_valid, fps, config.joint_smoothing)
     q6 = hold_last(q6_smooth, target_valid)
-    keep = episode_frames(obs.hand_accepted, config.gaps.trim_ends)
+    keep = episode_frames(accepted, config.gaps.trim_ends)
     action = joints_to_action(q6[:, :5], q6[:, 5], ActionUnits(config.output.units))
     return Trajectory(
         t_s=obs.t_s,
@@ -97,4 +118,6 @@ def retarget(
         gripper_rad=q6[:, 5],
         action=action,
         keep=keep,
+        T_base_cam=camera.T_base_cam,
+        camera_pose_valid=camera.valid,
     )

@@ -20,6 +20,7 @@ from lerobot_handshadow.convert.depth.deproject import DeprojectConfig
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
 from lerobot_handshadow.convert.observe import ObserveConfig
+from lerobot_handshadow.convert.retarget.camera_motion import CameraMotionConfig
 from lerobot_handshadow.convert.retarget.filters import SmoothingConfig
 from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig
 from lerobot_handshadow.convert.retarget.gripper import GripperConfig
@@ -50,6 +51,8 @@ class ConvertConfig:
     urdf: str | None = None
     """SO-101 URDF for kinematics (your calibrated one); default: the built-in official geometry."""
     camera: CameraPoseConfig = field(default_factory=CameraPoseConfig)
+    camera_motion: CameraMotionConfig = field(default_factory=CameraMotionConfig)
+    """Filtering of the per-frame camera poses of ``camera.mode: marker``."""
     detector: MediaPipeDetectorConfig = field(default_factory=lambda: MediaPipeDetectorConfig(num_hands=1))
     """One hand: MediaPipe then only tracks (≈ 15 ms/frame instead of ≈ 40 with a palm search every frame).
     Set ``num_hands: 2`` when both hands are in view and ``selection.follow`` must pick one by label."""

@@ -20,6 +20,7 @@ from lerobot_handshadow.camera.model import CameraModel, save_camera_model
 from lerobot_handshadow.convert import quality
 from lerobot_handshadow.convert.actions import retarget
 from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
+from lerobot_handshadow.convert.camera_pose.track import observe_camera_poses
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config
 from lerobot_handshadow.convert.dataset.dataset_writer import (
     HANDSHADOW_META,
@@ -35,9 +36,11 @@ from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDet
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
 from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, open_recording
+from lerobot_handshadow.convert.retarget.camera_motion import CameraPoseTrack, filter_camera_poses
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
 from lerobot_handshadow.robot.so101 import BUILTIN_URDF
+from lerobot_handshadow.types import RigidTransform
 
 __all__ = ["ConversionError", "ConversionResult", "convert_recordings", "retarget_recording"]
 
@@ -48,6 +51,17 @@ logger = logging.getLogger(__name__)
 class ConversionResult:
     root: Path
     reports: list[quality.EpisodeQuality]
+
+
+def camera_poses(
+    recording: RealSenseRecording, config: ConvertConfig, fps: float, progress: bool = True
+) -> RigidTransform | CameraPoseTrack:
+    """The camera's pose for ``retarget``: the configured fixed pose, or (``camera.mode: marker``) the
+    board's per-frame poses, bridged and filtered (a second decoding pass over the recording)."""
+    if config.camera.mode == "fixed":
+        return camera_to_base(config.camera)
+    observations = observe_camera_poses(recording, config.camera.marker, fps, progress)
+    return filter_camera_poses(observations, config.gaps.bridging, config.camera_motion)
 
 
 def retarget_recording(
@@ -80,7 +94,7 @@ def retarget_recording(
                 own.close()
     if not obs.detected.any():
         raise ConversionError(f"{recording.path}: no hand was detected in any of its {len(obs.t_s)} frames")
-    traj = retarget(obs, config, chain, camera_to_base(config.camera), fps)
+    traj = retarget(obs, config, chain, camera_poses(recording, config, fps, progress), fps)
     if not traj.target_valid.any():
         raise ConversionError(
             f"{recording.path}: a hand was detected in {int(obs.detected.sum())} frames but none gave a "
@@ -137,7 +151,11 @@ def _write_metadata(
         trajectory.save(meta / f"episode_{index:06d}.npz")
         quality.plot_episode(trajectory, fps, meta / f"episode_{index:06d}.png")
     quality.save_reports(reports, meta / "quality.json")
-    camera = CameraModel(recordings[0].color_intrinsics, camera_to_base(config.camera))
+    fixed = config.camera.mode == "fixed"  # a moving camera: its mean pose in the first episode
+    pose = camera_to_base(config.camera) if fixed else CameraPoseTrack(
+        trajectories[0].T_base_cam, trajectories[0].camera_pose_valid, trajectories[0].camera_pose_valid
+    ).mean()
+    camera = CameraModel(recordings[0].color_intrinsics, pose)
     save_camera_model(meta / "camera.json", camera)
     (meta / "config.yaml").write_text(dump_config(config))
     (meta / "recordings.txt").write_text("\n".join(str(r.path.resolve()) for r in recordings) + "\n")

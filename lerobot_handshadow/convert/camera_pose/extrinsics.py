@@ -9,17 +9,22 @@ A camera pose is given one of three ways, by precedence:
    ``configs/cameras/`` (``"paper_stand"`` reproduces the paper's stand) or a path to a file.
 
 Camera optical frame: x right, y down, z forward. Base frame: SO-101 ``base_link``, x forward, z up.
+
+``mode: marker`` instead estimates the pose in every frame from the printed board described by
+``marker`` (:mod:`.marker`, :mod:`.track`); the fixed pose above is then not used.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import yaml
 
+from lerobot_handshadow.convert.camera_pose.marker import MarkerConfig
 from lerobot_handshadow.types import RigidTransform
 
 logger = logging.getLogger(__name__)
@@ -45,6 +50,15 @@ class CameraPoseConfig:
     """A base-frame direction that points up in the image (only its part ⟂ the optical axis counts)."""
     matrix: tuple[tuple[float, ...], ...] | None = None
     """4×4 ``T_base_cam`` (row-major), or 3×4 ``[R | t]``."""
+    mode: Literal["fixed", "marker"] = "fixed"
+    """``fixed``: the one pose above for the whole recording; ``marker``: a pose per frame from the
+    printed board (a head-worn or moved camera), filtered over time (``camera_motion``)."""
+    marker: MarkerConfig = field(default_factory=MarkerConfig)
+    """The printed board and where it lies (used by ``mode: marker`` and by the calibrate command)."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("fixed", "marker"):
+            raise ValueError(f"camera.mode must be 'fixed' or 'marker', got {self.mode!r}")
 
 
 def look_at_transform(position_m: np.ndarray, look_at_m: np.ndarray, up: np.ndarray) -> RigidTransform:
@@ -111,7 +125,7 @@ def load_camera_pose_file(path: str | Path) -> CameraPoseConfig:
         raise ValueError(
             f"{path}: expected a mapping with matrix or position_m/look_at_m/up, got {type(data).__name__}"
         )
-    allowed = {f.name for f in fields(CameraPoseConfig)} - {"preset"}
+    allowed = {f.name for f in fields(CameraPoseConfig)} - {"preset", "mode", "marker"}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ValueError(f"{path}: unknown keys {unknown}; allowed: {sorted(allowed)}")

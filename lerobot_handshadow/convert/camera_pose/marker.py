@@ -32,6 +32,12 @@ from lerobot_handshadow.types import Intrinsics, RigidTransform
 logger = logging.getLogger(__name__)
 
 M_PER_INCH = 0.0254
+OUTLIER_MIN_PX = 1.0
+OUTLIER_MEDIAN_FACTOR = 4.0
+"""A corner is an outlier when its reprojection error exceeds max(1 px, 4 × the median)."""
+DEPTH_GATE_M = 0.01
+DEPTH_GATE_FRACTION = 0.01
+"""A corner's depth enters the plane fit only within 10 mm + 1 % of the colour-only pose's depth."""
 
 
 @dataclass(frozen=True)
@@ -104,7 +110,8 @@ class MarkerConfig:
             M = np.asarray(self.matrix, dtype=np.float64)
             if M.shape != (4, 4) or not np.allclose(M[:3, :3].T @ M[:3, :3], np.eye(3), atol=1e-4):
                 raise ValueError(
-                    f"MarkerConfig.matrix must be a 4×4 rigid transform T_base_board, got {M.round(4).tolist()}"
+                    "MarkerConfig.matrix must be a 4×4 rigid transform T_base_board, got "
+                    f"{M.round(4).tolist()}"
                 )
 
     @property
@@ -127,7 +134,9 @@ class MarkerConfig:
 
 def charuco_board(config: MarkerConfig) -> cv2.aruco.CharucoBoard:
     dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, config.dictionary))
-    return cv2.aruco.CharucoBoard((config.squares_x, config.squares_y), config.square_m, config.marker_m, dictionary)
+    return cv2.aruco.CharucoBoard(
+        (config.squares_x, config.squares_y), config.square_m, config.marker_m, dictionary
+    )
 
 
 def board_texture(config: MarkerConfig, px_per_square: int) -> np.ndarray:
@@ -167,8 +176,12 @@ def _skew(p: np.ndarray) -> np.ndarray:
     """(N, 3) vectors → (N, 3, 3) cross-product matrices ``[p]×``."""
     z = np.zeros(len(p))
     return np.stack(
-        [np.stack([z, -p[:, 2], p[:, 1]], 1), np.stack([p[:, 2], z, -p[:, 0]], 1),
-         np.stack([-p[:, 1], p[:, 0], z], 1)], axis=1,
+        [
+            np.stack([z, -p[:, 2], p[:, 1]], 1),
+            np.stack([p[:, 2], z, -p[:, 0]], 1),
+            np.stack([-p[:, 1], p[:, 0], z], 1),
+        ],
+        axis=1,
     )
 
 
@@ -200,8 +213,7 @@ class BoardEstimator:
         self.config = config
         self.intrinsics = intrinsics
         self.board = charuco_board(config)
-        params = cv2.aruco.CharucoParameters()
-        params.minMarkers = 1  # a corner between two markers counts when one of them is hidden
+        params = cv2.aruco.CharucoParameters()  # a corner needs both neighbouring markers (minMarkers 2)
         detector_params = cv2.aruco.DetectorParameters()
         detector_params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         self._detector = cv2.aruco.CharucoDetector(self.board, params, detector_params)
@@ -234,11 +246,20 @@ class BoardEstimator:
         mapped = cv2.perspectiveTransform(probes.reshape(-1, 1, 2), H).reshape(2, -1, 2)
         square_px = 2.0 * np.linalg.norm(mapped - uv_px[None], axis=2).min(axis=0)
         win = int(np.clip(round(self.config.subpix_window * float(np.median(square_px))), 2, 15))
-        refined = cv2.cornerSubPix(
-            grey, uv_px.astype(np.float32).reshape(-1, 1, 2).copy(), (win, win), (-1, -1),
-            (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 0.001),
-        ).reshape(-1, 2).astype(np.float64)
-        moved = np.linalg.norm(refined - uv_px, axis=1) > 0.25 * square_px  # ran off the corner: keep OpenCV's
+        refined = (
+            cv2.cornerSubPix(
+                grey,
+                uv_px.astype(np.float32).reshape(-1, 1, 2).copy(),
+                (win, win),
+                (-1, -1),
+                (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 0.001),
+            )
+            .reshape(-1, 2)
+            .astype(np.float64)
+        )
+        moved = (
+            np.linalg.norm(refined - uv_px, axis=1) > 0.25 * square_px
+        )  # ran off the corner: keep OpenCV's
         refined[moved] = uv_px[moved]
         return refined
 
@@ -261,29 +282,37 @@ class BoardEstimator:
             warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows: NaN
             return np.nanmedian(flat, axis=1)
 
-    def estimate(self, detection: BoardDetection, corner_depth_m: np.ndarray | None = None) -> BoardPose | None:
+    def estimate(
+        self, detection: BoardDetection, corner_depth_m: np.ndarray | None = None
+    ) -> BoardPose | None:
         """The board's pose from its detected corners (+ their depth when given and ``use_depth``);
         None when the reprojection RMS exceeds ``max_reprojection_px``."""
         cfg, intr = self.config, self.intrinsics
         rays = pixel_rays(intr, detection.uv_px)
-        xy = np.ascontiguousarray(rays[:, :2])
-        X = detection.p_board_m
-        ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(
-            np.ascontiguousarray(X), xy.reshape(-1, 1, 2), np.eye(3), None, flags=cv2.SOLVEPNP_IPPE
-        )
-        if not ok:
+        keep = self._consistent_corners(rays[:, :2], detection.p_board_m)
+        if keep is None:
             return None
-        best = int(np.argmin(np.ravel(errs)))
-        R = cv2.Rodrigues(rvecs[best])[0]
-        t = np.asarray(tvecs[best], dtype=np.float64).reshape(3)
+        rays = rays[keep]
+        xy = np.ascontiguousarray(rays[:, :2])
+        X = detection.p_board_m[keep]
+        R, t = self._ippe(X, xy)
         plane = None
         if cfg.use_depth and corner_depth_m is not None:
-            z = np.asarray(corner_depth_m, dtype=np.float64)
-            good = np.isfinite(z) & (z > 0.0)
+            z = np.asarray(corner_depth_m, dtype=np.float64)[keep]
+            z_pnp = (X @ R.T + t)[:, 2]
+            # A corner whose depth is far off the colour-only pose sees something else (a finger).
+            good = (
+                np.isfinite(z) & (z > 0.0) & (np.abs(z - z_pnp) < DEPTH_GATE_M + DEPTH_GATE_FRACTION * z_pnp)
+            )
             if good.sum() >= 3:
                 n, d, inliers = fit_plane(rays[good] * z[good, None], 2.0 * cfg.depth_sigma_m)
                 if inliers.sum() >= 3:
-                    plane = (n, d, np.flatnonzero(good)[inliers], rays[good][inliers] * z[good][inliers, None])
+                    plane = (
+                        n,
+                        d,
+                        np.flatnonzero(good)[inliers],
+                        rays[good][inliers] * z[good][inliers, None],
+                    )
         R, t = self._refine(R, t, X, xy, plane)
         p = X @ R.T + t
         f = np.array([intr.fx, intr.fy])
@@ -300,6 +329,35 @@ class BoardEstimator:
             plane_rms = float(np.sqrt(np.mean((plane[3] @ n_b - d_b) ** 2)))
             n_depth = len(plane[2])
         return BoardPose(RigidTransform(R, t), len(X), rms, n_depth, plane_rms)
+
+    @staticmethod
+    def _ippe(X: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Planar PnP (normalised image coordinates): the better of IPPE's two solutions."""
+        _, rvecs, tvecs, errs = cv2.solvePnPGeneric(
+            np.ascontiguousarray(X),
+            np.ascontiguousarray(xy).reshape(-1, 1, 2),
+            np.eye(3),
+            None,
+            flags=cv2.SOLVEPNP_IPPE,
+        )
+        best = int(np.argmin(np.ravel(errs)))
+        return cv2.Rodrigues(rvecs[best])[0], np.asarray(tvecs[best], dtype=np.float64).reshape(3)
+
+    def _consistent_corners(self, xy: np.ndarray, X: np.ndarray) -> np.ndarray | None:
+        """Indices of the corners consistent with one planar pose: the worst corner is dropped while
+        its reprojection error exceeds ``max(1 px, 4 × median)`` (a corner interpolated under a
+        finger, a mis-refined one); None when fewer than ``min_corners`` remain."""
+        keep = np.arange(len(X))
+        f = np.array([self.intrinsics.fx, self.intrinsics.fy])
+        while len(keep) >= self.config.min_corners:
+            R, t = self._ippe(X[keep], xy[keep])
+            p = X[keep] @ R.T + t
+            err = np.linalg.norm((p[:, :2] / p[:, 2:3] - xy[keep]) * f, axis=1)
+            worst = int(np.argmax(err))
+            if err[worst] <= max(OUTLIER_MIN_PX, OUTLIER_MEDIAN_FACTOR * float(np.median(err))):
+                return keep
+            keep = np.delete(keep, worst)
+        return None
 
     def _refine(
         self,
@@ -348,9 +406,9 @@ class BoardEstimator:
         T = self.T_base_board.matrix @ pose.T_cam_board.inverse().matrix
         return RigidTransform(T[:3, :3], T[:3, 3])
 
-    def camera_pose(self, color_rgb: np.ndarray, depth_m: np.ndarray | None = None) -> tuple[
-        RigidTransform | None, BoardPose | None
-    ]:
+    def camera_pose(
+        self, color_rgb: np.ndarray, depth_m: np.ndarray | None = None
+    ) -> tuple[RigidTransform | None, BoardPose | None]:
         """``T_base_cam`` from one colour image (and its aligned depth), or ``(None, None)``."""
         detection = self.detect(color_rgb)
         if detection is None:
@@ -372,9 +430,9 @@ def board_page(
     its origin corner labelled, a caption with the board's sizes and a 100 mm scale bar to check
     the print. Returns the image and its exact resolution in dots per inch (the nearest to ``dpi``
     that makes a square a whole number of pixels)."""
-    px_per_square = max(int(round(config.square_m / M_PER_INCH * dpi)), 8)
+    px_per_square = max(round(config.square_m / M_PER_INCH * dpi), 8)
     px_per_m = px_per_square / config.square_m
-    width_px, height_px = (int(round(x * px_per_m)) for x in page_m)
+    width_px, height_px = (round(x * px_per_m) for x in page_m)
     pattern = board_texture(config, px_per_square)
     ph, pw = pattern.shape
     if pw > width_px or ph > height_px:
@@ -386,28 +444,44 @@ def board_page(
     x0, y0 = (width_px - pw) // 2, (height_px - ph) // 2
     page[y0 : y0 + ph, x0 : x0 + pw] = pattern
     scale = px_per_m / 4000.0  # Hershey font scale: ≈ 5 mm capitals
-    thick = max(1, int(round(px_per_m * 0.0004)))
+    thick = max(1, round(px_per_m * 0.0004))
     caption = (
         f"ChArUco {config.squares_x}x{config.squares_y}  square {config.square_m * 1e3:.1f} mm  marker "
         f"{config.marker_m * 1e3:.1f} mm  {config.dictionary}  - print at 100 % (actual size)"
     )
     font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(page, caption, (x0, max(y0 - int(0.012 * px_per_m), int(0.008 * px_per_m))), font, scale, 0, thick)
-    cv2.putText(page, "origin", (max(x0 - int(0.022 * px_per_m), 0), y0 - int(0.002 * px_per_m)), font,
-                0.8 * scale, 0, thick)
+    cv2.putText(
+        page, caption, (x0, max(y0 - int(0.012 * px_per_m), int(0.008 * px_per_m))), font, scale, 0, thick
+    )
+    cv2.putText(
+        page,
+        "origin",
+        (max(x0 - int(0.022 * px_per_m), 0), y0 - int(0.002 * px_per_m)),
+        font,
+        0.8 * scale,
+        0,
+        thick,
+    )
     bar_y = y0 + ph + int(0.012 * px_per_m)
-    bar_px = int(round(0.1 * px_per_m))
+    bar_px = round(0.1 * px_per_m)
     if bar_y + int(0.008 * px_per_m) < height_px:
         cv2.rectangle(page, (x0, bar_y), (x0 + bar_px, bar_y + thick * 2), 0, -1)
         for end in (x0, x0 + bar_px):
             cv2.rectangle(page, (end, bar_y - 3 * thick), (end + thick, bar_y + 5 * thick), 0, -1)
-        cv2.putText(page, "100 mm", (x0 + bar_px + int(0.004 * px_per_m), bar_y + 4 * thick), font,
-                    0.8 * scale, 0, thick)
+        cv2.putText(
+            page,
+            "100 mm",
+            (x0 + bar_px + int(0.004 * px_per_m), bar_y + 4 * thick),
+            font,
+            0.8 * scale,
+            0,
+            thick,
+        )
     return page, px_per_m * M_PER_INCH
 
 
 def page_pattern_origin_px(config: MarkerConfig, page: np.ndarray, dpi: float) -> tuple[int, int]:
     """Pixel (column, row) of the pattern's origin corner on a :func:`board_page` image."""
-    px_per_square = int(round(config.square_m / M_PER_INCH * dpi))
+    px_per_square = round(config.square_m / M_PER_INCH * dpi)
     ph, pw = config.squares_y * px_per_square, config.squares_x * px_per_square
     return (page.shape[1] - pw) // 2, (page.shape[0] - ph) // 2

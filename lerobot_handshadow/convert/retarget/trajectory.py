@@ -55,15 +55,22 @@ class Trajectory:
     """(T, 6) follower action (``so101_follower`` units)."""
     keep: np.ndarray
     """(T,) bool: frame is written to the episode (leading/trailing frames without a hand trimmed)."""
+    T_base_cam: np.ndarray | None = None
+    """(T, 4, 4) the camera's pose used in each frame (constant for a fixed camera; NaN where a
+    moving camera had no pose)."""
+    camera_pose_valid: np.ndarray | None = None
+    """(T,) bool: the frame had a camera pose (False: held like a frame without a hand)."""
 
     @property
     def n_frames(self) -> int:
         return len(self.t_s)
 
     def save(self, path: Path) -> None:
-        np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in fields(self)})
+        arrays = {f.name: getattr(self, f.name) for f in fields(self)}
+        np.savez_compressed(path, **{k: v for k, v in arrays.items() if v is not None})
 
     @classmethod
     def load(cls, path: Path) -> Trajectory:
+        """Read a saved trajectory (files written before the camera-pose fields load without them)."""
         with np.load(path) as data:
-            return cls(**{f.name: data[f.name] for f in fields(cls)})
+            return cls(**{f.name: data[f.name] for f in fields(cls) if f.name in data.files})

@@ -11,7 +11,11 @@ aligned to colour: same intrinsics, identity extrinsics, 1 mm units).
 
 Beside the bag, ``<name>.truth.npz`` holds the ground truth (:class:`SampleTruth`): per frame
 the joint trajectory, tool poses and the 21 landmarks in the base and camera frames and in
-pixels.
+pixels, and the camera's pose.
+
+Options for the camera-pose work: ``marker`` prints the ChArUco board on the table (at its
+configured pose), ``head_motion`` moves the camera along a head-like path (yaw about the vertical,
+pitch about the image's x axis, translation; sums of sines) around the configured pose.
 """
 
 from __future__ import annotations
@@ -25,9 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig, camera_to_base
+from lerobot_handshadow.convert.camera_pose.marker import MarkerConfig, board_texture
 from lerobot_handshadow.convert.recording.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.sample.hand_render import (
     Box,
+    Decal,
     HandRenderConfig,
     HandRenderer,
     RenderedFrame,
@@ -99,6 +105,40 @@ class SampleSceneConfig:
 
 
 @dataclass(frozen=True)
+class HeadMotionConfig:
+    """A head-worn camera's motion around its configured pose: ``a·sin(2π f t + φ)`` per axis."""
+
+    yaw_deg: float = 15.0
+    """Turn about the base's vertical axis through the camera (amplitude, deg)."""
+    pitch_deg: float = 10.0
+    """Nod about the camera's x axis (image right)."""
+    translation_m: tuple[float, float, float] = (0.05, 0.05, 0.05)
+    """Amplitude along base x, y, z."""
+    yaw_hz: float = 0.6
+    pitch_hz: float = 0.8
+    translation_hz: tuple[float, float, float] = (0.5, 0.7, 0.9)
+    phase_rad: tuple[float, float, float, float, float] = (0.0, 1.0, 2.0, 3.0, 4.0)
+    """Phases of yaw, pitch, x, y, z."""
+
+
+def head_path(motion: HeadMotionConfig, T_base_cam: RigidTransform, t_s: np.ndarray) -> np.ndarray:
+    """(T, 4, 4) camera poses ``T_base_cam(t) = [Rz(yaw) R₀ Rx(pitch) | t₀ + d]``."""
+    ph = motion.phase_rad
+    yaw = np.radians(motion.yaw_deg) * np.sin(2 * np.pi * motion.yaw_hz * t_s + ph[0])
+    pitch = np.radians(motion.pitch_deg) * np.sin(2 * np.pi * motion.pitch_hz * t_s + ph[1])
+    axes = zip(motion.translation_m, motion.translation_hz, ph[2:], strict=True)
+    d = np.stack([a * np.sin(2 * np.pi * f * t_s + p) for a, f, p in axes], axis=1)
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    one, zero = np.ones_like(yaw), np.zeros_like(yaw)
+    Rz = np.stack([np.stack(r, 1) for r in ((cy, -sy, zero), (sy, cy, zero), (zero, zero, one))], 1)
+    Rx = np.stack([np.stack(r, 1) for r in ((one, zero, zero), (zero, cp, -sp), (zero, sp, cp))], 1)
+    T = np.repeat(np.eye(4)[None], len(t_s), axis=0)
+    T[:, :3, :3] = Rz @ T_base_cam.R @ Rx
+    T[:, :3, 3] = T_base_cam.t_m + d
+    return T
+
+
+@dataclass(frozen=True)
 class SampleConfig:
     """Everything that defines the sample recording (defaults: 5 s, 30 fps, 640×480)."""
 
@@ -118,6 +158,13 @@ class SampleConfig:
     """The scripted tool point must stay this high above the table: the IK raises lower targets
     (``IKConfig.z_min_m``), so a lower script would not be recoverable from the recording."""
     camera: CameraPoseConfig = field(default_factory=CameraPoseConfig)
+    """The camera's (mean) pose."""
+    marker: MarkerConfig | None = None
+    """Print this ChArUco board on the table (None: no board)."""
+    marker_margin_m: float = 0.015
+    """White paper around the printed pattern."""
+    head_motion: HeadMotionConfig | None = None
+    """Move the camera like a head-worn one (None: still)."""
     waypoints: tuple[Waypoint, ...] = DEFAULT_WAYPOINTS
     urdf_path: str = str(BUILTIN_URDF)
     hand: SyntheticHandConfig = field(default_factory=SyntheticHandConfig)
@@ -152,20 +199,27 @@ class SampleTruth:
     uv_px: np.ndarray
     """(T, 21, 2) their projections (u right, v down, origin at the top-left pixel's centre)."""
     T_base_cam: np.ndarray
-    """(4, 4) camera optical frame → base."""
+    """(4, 4) camera optical frame → base (the configured pose; the mean pose of a moving camera)."""
     K: np.ndarray
     """(3, 3) colour (and depth) camera matrix."""
+    T_base_cam_frames: np.ndarray | None = None
+    """(T, 4, 4) the camera's pose in each frame (equal to ``T_base_cam`` for a still camera)."""
+
+    def __post_init__(self) -> None:
+        if self.T_base_cam_frames is None:
+            self.T_base_cam_frames = np.repeat(np.asarray(self.T_base_cam)[None], len(self.t_s), axis=0)
 
     def save(self, path: str | Path) -> None:
         np.savez_compressed(Path(path), **{name: getattr(self, name) for name in self.__dataclass_fields__})
 
     @classmethod
     def load(cls, path: str | Path) -> SampleTruth:
+        optional = {"T_base_cam_frames"}
         with np.load(Path(path)) as data:
-            missing = sorted(set(cls.__dataclass_fields__) - set(data.files))
+            missing = sorted(set(cls.__dataclass_fields__) - set(data.files) - optional)
             if missing:
                 raise ValueError(f"{path}: not a sample ground-truth file, missing arrays {missing}")
-            return cls(**{name: data[name] for name in cls.__dataclass_fields__})
+            return cls(**{name: data[name] for name in cls.__dataclass_fields__ if name in data.files})
 
 
 def truth_path(bag_path: str | Path) -> Path:
@@ -213,8 +267,38 @@ def _plane(
     )
 
 
+MARKER_PX_PER_SQUARE = 64
+"""Texels per board square of the printed board decal (≈ 0.5 mm each for 30 mm squares)."""
+
+
+def board_decal(config: SampleConfig, T_cam_base: RigidTransform) -> Decal:
+    """The printed board (pattern + white margin) as a decal on the table, in the camera frame."""
+    marker = config.marker
+    T_base_board = marker.T_base_board
+    if abs(T_base_board.R[2, 2] + 1.0) > 1e-6 or abs(T_base_board.t_m[2]) > 1e-9:
+        raise ValueError(
+            "SampleConfig.marker: the sample renders the board lying face up on the table (z = 0, board z "
+            f"= base -z); got T_base_board {T_base_board.matrix.round(4).tolist()}"
+        )
+    n = MARKER_PX_PER_SQUARE
+    pattern = board_texture(marker, n)
+    margin_px = round(config.marker_margin_m / marker.square_m * n)
+    texture = np.pad(pattern, margin_px, constant_values=255)
+    margin_m = margin_px * marker.square_m / n
+    x_b, y_b = T_base_board.R[:, 0], T_base_board.R[:, 1]
+    origin = T_base_board.t_m - margin_m * (x_b + y_b)
+    width_m, height_m = (s + 2 * margin_m for s in marker.size_m)
+    return Decal(
+        texture=texture,
+        origin_cam_m=tuple(T_cam_base.apply(origin)),
+        u_axis_cam=tuple(T_cam_base.R @ x_b),
+        v_axis_cam=tuple(T_cam_base.R @ y_b),
+        size_m=(width_m, height_m),
+    )
+
+
 def sample_scene(config: SampleConfig, T_cam_base: RigidTransform) -> SceneConfig:
-    """The table (base z = 0) and the wall, in the camera frame."""
+    """The table (base z = 0, with the printed board when configured) and the wall, in the camera frame."""
     sc = config.scene
     ex, ey, ez = np.eye(3)
     table = _plane(
@@ -227,6 +311,7 @@ def sample_scene(config: SampleConfig, T_cam_base: RigidTransform) -> SceneConfi
         pattern=sc.table_pattern,
         period_m=sc.table_period_m,
         contrast=sc.table_contrast,
+        decal=board_decal(config, T_cam_base) if config.marker is not None else None,
     )
     wall = _plane(T_cam_base, -ex, sc.wall_x_m * ex, ey, ez, albedo_srgb=sc.wall_srgb, pattern="plain")
     return SceneConfig(planes=(table, wall))
@@ -292,7 +377,13 @@ def sample_truth(config: SampleConfig) -> SampleTruth:
     p_base = np.stack(
         [hand_landmarks_for_gripper(T, g, config.hand) for T, g in zip(T_base_tool, gripper_rad, strict=True)]
     )
-    p_cam = T_base_cam.inverse().apply(p_base)
+    T_base_cam_frames = (
+        head_path(config.head_motion, T_base_cam, t_s)
+        if config.head_motion is not None
+        else np.repeat(T_base_cam.matrix[None], len(t_s), axis=0)
+    )
+    T_cam_base = np.linalg.inv(T_base_cam_frames)
+    p_cam = np.einsum("tij,tkj->tki", T_cam_base[:, :3, :3], p_base) + T_cam_base[:, None, :3, 3]
     uv_px = np.stack(
         [
             intr.fx * p_cam[..., 0] / p_cam[..., 2] + intr.cx,
@@ -310,20 +401,27 @@ def sample_truth(config: SampleConfig) -> SampleTruth:
         uv_px=uv_px,
         T_base_cam=T_base_cam.matrix,
         K=intr.K,
+        T_base_cam_frames=T_base_cam_frames,
     )
 
 
 def render_sample_frames(config: SampleConfig, truth: SampleTruth) -> Iterator[RenderedFrame]:
     """The sample's RGB-D frames, one at a time, for ``truth = sample_truth(config)``."""
-    T_cam_base = RigidTransform(truth.T_base_cam[:3, :3], truth.T_base_cam[:3, 3]).inverse()
-    forearm_cam = (
-        forearm_directions(truth.p_base_m, config.scene, config.render.look.forearm_length_m) @ T_cam_base.R.T
-    )
-    T_cam_block = T_cam_base.matrix @ block_poses(config, truth.t_s, truth.T_base_tool)
+    T_cam_base_frames = np.linalg.inv(truth.T_base_cam_frames)
+    moving = not np.allclose(truth.T_base_cam_frames, truth.T_base_cam_frames[:1])
+    forearm_base = forearm_directions(truth.p_base_m, config.scene, config.render.look.forearm_length_m)
+    forearm_cam = np.einsum("tij,tj->ti", T_cam_base_frames[:, :3, :3], forearm_base)
+    T_cam_block = T_cam_base_frames @ block_poses(config, truth.t_s, truth.T_base_tool)
     half = 0.5 * np.asarray(config.scene.block_size_m)
     render = replace(config.render, sensor=replace(config.render.sensor, seed=config.seed))
-    renderer = HandRenderer(config.intrinsics, render, sample_scene(config, T_cam_base))
+
+    def cam_base(i: int) -> RigidTransform:
+        return RigidTransform(T_cam_base_frames[i, :3, :3], T_cam_base_frames[i, :3, 3])
+
+    renderer = HandRenderer(config.intrinsics, render, sample_scene(config, cam_base(0)))
     for i in range(len(truth.t_s)):
+        if moving and i > 0:
+            renderer.set_scene(sample_scene(config, cam_base(i)))
         boxes = (
             (Box(T_cam_block[i, :3, 3], T_cam_block[i, :3, :3], half, config.scene.block_srgb),)
             if config.scene.block

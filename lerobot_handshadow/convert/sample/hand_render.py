@@ -204,7 +204,7 @@ class Decal:
     size_m: tuple[float, float]
     paper_srgb: float = 0.90
     ink_srgb: float = 0.08
-    supersample: int = 4
+    supersample: int = 3
 
 
 @dataclass(frozen=True)
@@ -778,7 +778,8 @@ class HandRenderer:
         du, dv = (g.ravel() for g in np.meshgrid(sub, sub))
         u = (sel % intr.width)[:, None] + du
         v = (sel // intr.width)[:, None] + dv
-        rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
+        rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], axis=-1)
+        rays = rays.reshape(-1, 3)
         points = rays * (plane.offset_m / (rays @ n))[:, None]
         s, t = (points - origin) @ u_axis, (points - origin) @ v_axis
         tex = decal.texture
@@ -786,9 +787,8 @@ class HandRenderer:
         col = np.clip((s / w_m * tex.shape[1]).astype(np.int64), 0, tex.shape[1] - 1)
         row = np.clip((t / h_m * tex.shape[0]).astype(np.int64), 0, tex.shape[0] - 1)
         paper, ink = _srgb_to_linear(decal.paper_srgb), _srgb_to_linear(decal.ink_srgb)
-        printed = ink + (paper - ink) * (tex[row, col].astype(np.float64) / 255.0)
-        own = self._plane_albedo(plane, points)
-        sub_albedo = np.where(inside[:, None], printed[:, None], own)
+        sub_albedo = np.repeat((ink + (paper - ink) * (tex[row, col] / 255.0))[:, None], 3, axis=1)
+        sub_albedo[~inside] = self._plane_albedo(plane, points[~inside])
         albedo[near] = sub_albedo.reshape(len(sel), k * k, 3).mean(axis=1)
 
     @staticmethod
