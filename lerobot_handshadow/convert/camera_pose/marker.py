@@ -3,12 +3,14 @@
 The board lies at a configured pose in the SO-101 base frame (:class:`MarkerConfig`). In a colour
 image OpenCV's ``cv2.aruco.CharucoDetector`` finds its chessboard corners (sub-pixel, identified by
 the ArUco markers between them, so a board partly hidden by the hand still gives the corners that
-are seen); the corners are undistorted with the recording's lens model and a planar PnP (IPPE)
-gives the board's pose in the camera frame. Where the aligned depth at the corners is given, a
-plane is fitted to it (outlier corners, e.g. on a finger edge, rejected) and the pose is refined
-by Gauss-Newton on both the reprojection error (``corner_sigma_px``) and the corners' distance
-from the depth plane (``depth_sigma_m``): depth pins the board's distance and tilt, which PnP on a
-small board constrains least. Then ``T_base_cam = T_base_board · T_cam_board⁻¹``.
+are seen); the corners are undistorted with the recording's lens model, corners that disagree
+with the others are dropped, and a planar PnP (IPPE) gives the board's pose in the camera frame.
+Where the aligned depth is given, it is read at points every half square over the pattern (as
+the colour-only pose sees them; points whose depth is far off that pose — a hand over the board —
+and the outliers of a plane fit are dropped) and the pose is refined by Gauss-Newton on both the
+corners' reprojection error (``corner_sigma_px``) and the depth points' distance from the board's
+plane (``depth_sigma_m``): depth pins the board's distance and tilt, which PnP on a small board
+constrains least. Then ``T_base_cam = T_base_board · T_cam_board⁻¹``.
 
 Board frame (OpenCV's): origin at the outer corner of the pattern's top-left square as printed,
 x along the top edge to the right, y down the print, z into the print (so a board lying face up
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import NamedTuple
@@ -26,7 +29,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from lerobot_handshadow.camera.lens import pixel_rays
+from lerobot_handshadow.camera.lens import pixel_rays, project_points
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 logger = logging.getLogger(__name__)
@@ -37,7 +40,7 @@ OUTLIER_MEDIAN_FACTOR = 4.0
 """A corner is an outlier when its reprojection error exceeds max(1 px, 4 × the median)."""
 DEPTH_GATE_M = 0.01
 DEPTH_GATE_FRACTION = 0.01
-"""A corner's depth enters the plane fit only within 10 mm + 1 % of the colour-only pose's depth."""
+"""A depth sample enters the plane fit only within 10 mm + 1 % of the colour-only pose's depth."""
 
 
 @dataclass(frozen=True)
@@ -46,22 +49,22 @@ class MarkerConfig:
 
     Default placement: the A4 print flat on the table, face up and upright as seen from behind
     the robot (its top edge away from the robot), the pattern's top-left corner at
-    ``origin_base_m`` = (0.525, 0.255, 0) m: the pattern then covers x 0.375…0.525 m in front of
-    the base and y +0.255…+0.045 m (its centre 0.15 m to the robot's left, in front of the
-    workspace of the built-in sample, in view of a camera behind the arm).
+    ``origin_base_m`` = (0.55, 0.2725, 0) m: the 245 × 175 mm pattern then covers x 0.375…0.55 m
+    in front of the base and y +0.2725…+0.0275 m (its centre 0.15 m to the robot's left, just
+    beyond the workspace of the built-in sample, in view of a camera behind the arm).
     """
 
     squares_x: int = 7
     """Chessboard squares along the print's width (x)."""
     squares_y: int = 5
     """Chessboard squares along the print's height (y)."""
-    square_m: float = 0.030
+    square_m: float = 0.035
     """Side of one chessboard square as printed (measure it on your print)."""
-    marker_m: float = 0.022
+    marker_m: float = 0.026
     """Side of one ArUco marker (inside a white square)."""
     dictionary: str = "DICT_4X4_50"
     """``cv2.aruco`` predefined dictionary name."""
-    origin_base_m: tuple[float, float, float] = (0.525, 0.255, 0.0)
+    origin_base_m: tuple[float, float, float] = (0.55, 0.2725, 0.0)
     """Board origin (the pattern's top-left outer corner) in the base frame (m)."""
     yaw_deg: float = -90.0
     """Direction of the board's x axis (the print's top edge, left → right) in the table plane,
@@ -147,6 +150,18 @@ def board_texture(config: MarkerConfig, px_per_square: int) -> np.ndarray:
     return charuco_board(config).generateImage(size, marginSize=0, borderBits=1)
 
 
+DepthSampler = Callable[[np.ndarray], np.ndarray]
+"""Reads the depth (m, along the colour optical axis; NaN = none) at (N, 2) colour pixels."""
+
+
+def window_depth(windows_m: np.ndarray) -> np.ndarray:
+    """(N, w, w) depth windows (0 = hole) → (N,) median of the valid pixels (NaN without any)."""
+    flat = np.where(windows_m > 0.0, windows_m, np.nan).reshape(len(windows_m), -1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows: NaN
+        return np.nanmedian(flat, axis=1)
+
+
 class BoardDetection(NamedTuple):
     """The board's chessboard corners found in one image."""
 
@@ -166,10 +181,10 @@ class BoardPose:
     n_corners: int
     reprojection_rms_px: float
     """RMS distance between detected and reprojected corners (undistorted pixels)."""
-    depth_corners: int
-    """Corners whose depth entered the refinement (0: colour only)."""
+    depth_points: int
+    """Depth samples on the board that entered the refinement (0: colour only)."""
     plane_rms_m: float
-    """RMS distance of those corners' depth points from the refined board plane (NaN without)."""
+    """RMS distance of those depth points from the refined board plane (NaN without)."""
 
 
 def _skew(p: np.ndarray) -> np.ndarray:
@@ -263,72 +278,79 @@ class BoardEstimator:
         refined[moved] = uv_px[moved]
         return refined
 
-    def corner_depth(self, detection: BoardDetection, depth_m: np.ndarray) -> np.ndarray:
-        """(N,) depth (m, colour optical axis) at each corner from an aligned (H, W) depth image:
-        the median of the valid pixels of its window (NaN without any)."""
+    def depth_sampler(self, depth_m: np.ndarray) -> DepthSampler:
+        """A :data:`DepthSampler` reading an aligned (H, W) depth image (m, 0 = hole): the median of
+        the valid pixels in each ``depth_window_px`` window (NaN without any)."""
         w = self.config.depth_window_px
         h, wd = depth_m.shape
         off = np.arange(w) - w // 2
-        c = np.rint(detection.uv_px).astype(np.int64)
-        uu = np.clip(c[:, 0, None, None] + off[None, None, :], 0, wd - 1)
-        vv = np.clip(c[:, 1, None, None] + off[None, :, None], 0, h - 1)
-        return self.window_depth(depth_m[vv, uu])
 
-    @staticmethod
-    def window_depth(windows_m: np.ndarray) -> np.ndarray:
-        """(N, w, w) depth windows (0 = hole) → (N,) median of the valid pixels (NaN without any)."""
-        flat = np.where(windows_m > 0.0, windows_m, np.nan).reshape(len(windows_m), -1)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows: NaN
-            return np.nanmedian(flat, axis=1)
+        def sample(uv_px: np.ndarray) -> np.ndarray:
+            c = np.rint(uv_px).astype(np.int64)
+            uu = np.clip(c[:, 0, None, None] + off[None, None, :], 0, wd - 1)
+            vv = np.clip(c[:, 1, None, None] + off[None, :, None], 0, h - 1)
+            return window_depth(depth_m[vv, uu])
 
-    def estimate(
-        self, detection: BoardDetection, corner_depth_m: np.ndarray | None = None
-    ) -> BoardPose | None:
-        """The board's pose from its detected corners (+ their depth when given and ``use_depth``);
-        None when the reprojection RMS exceeds ``max_reprojection_px``."""
+        return sample
+
+    @cached_property
+    def _plane_points_board(self) -> np.ndarray:
+        """(M, 3) points on the pattern where depth is sampled: every half square, inset by a quarter."""
+        sq = self.config.square_m
+        xs = np.arange(0.25, self.config.squares_x, 0.5) * sq
+        ys = np.arange(0.25, self.config.squares_y, 0.5) * sq
+        gx, gy = np.meshgrid(xs, ys)
+        return np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
+
+    def estimate(self, detection: BoardDetection, depth_at: DepthSampler | None = None) -> BoardPose | None:
+        """The board's pose from its detected corners (+ the depth over the pattern, read by
+        ``depth_at``, when given and ``use_depth``); None when too few corners agree on one pose or
+        the reprojection RMS exceeds ``max_reprojection_px``."""
         cfg, intr = self.config, self.intrinsics
         rays = pixel_rays(intr, detection.uv_px)
         keep = self._consistent_corners(rays[:, :2], detection.p_board_m)
         if keep is None:
             return None
-        rays = rays[keep]
-        xy = np.ascontiguousarray(rays[:, :2])
+        xy = np.ascontiguousarray(rays[keep, :2])
         X = detection.p_board_m[keep]
         R, t = self._ippe(X, xy)
-        plane = None
-        if cfg.use_depth and corner_depth_m is not None:
-            z = np.asarray(corner_depth_m, dtype=np.float64)[keep]
-            z_pnp = (X @ R.T + t)[:, 2]
-            # A corner whose depth is far off the colour-only pose sees something else (a finger).
-            good = (
-                np.isfinite(z) & (z > 0.0) & (np.abs(z - z_pnp) < DEPTH_GATE_M + DEPTH_GATE_FRACTION * z_pnp)
-            )
-            if good.sum() >= 3:
-                n, d, inliers = fit_plane(rays[good] * z[good, None], 2.0 * cfg.depth_sigma_m)
-                if inliers.sum() >= 3:
-                    plane = (
-                        n,
-                        d,
-                        np.flatnonzero(good)[inliers],
-                        rays[good][inliers] * z[good][inliers, None],
-                    )
-        R, t = self._refine(R, t, X, xy, plane)
+        depth_points = self._board_depth_points(R, t, depth_at) if cfg.use_depth and depth_at else None
+        R, t = self._refine(R, t, X, xy, depth_points)
         p = X @ R.T + t
         f = np.array([intr.fx, intr.fy])
         rms = float(np.sqrt(np.mean(np.sum(((p[:, :2] / p[:, 2:3] - xy) * f) ** 2, axis=1))))
         if not rms <= cfg.max_reprojection_px or np.any(p[:, 2] <= 0.0):
             logger.debug("board pose rejected: reprojection RMS %.2f px", rms)
             return None
-        plane_rms = float("nan")
-        n_depth = 0
-        if plane is not None:
-            # Refined board plane (n_b·p = d_b in the camera frame) vs the depth points.
-            n_b = R[:, 2]
-            d_b = float(n_b @ t)
-            plane_rms = float(np.sqrt(np.mean((plane[3] @ n_b - d_b) ** 2)))
-            n_depth = len(plane[2])
+        plane_rms, n_depth = float("nan"), 0
+        if depth_points is not None:
+            plane_rms = float(np.sqrt(np.mean(((depth_points - t) @ R[:, 2]) ** 2)))
+            n_depth = len(depth_points)
         return BoardPose(RigidTransform(R, t), len(X), rms, n_depth, plane_rms)
+
+    def _board_depth_points(self, R: np.ndarray, t: np.ndarray, depth_at: DepthSampler) -> np.ndarray | None:
+        """(K, 3) camera-frame depth points on the board: the pattern's sample points seen through the
+        colour-only pose, their depth read, those off that pose by more than the gate (a hand over
+        the board) dropped, then the outliers of a plane fit; None with fewer than 3."""
+        p_pred = self._plane_points_board @ R.T + t
+        uv = project_points(self.intrinsics, p_pred)
+        inside = (
+            (p_pred[:, 2] > 0.0)
+            & (uv[:, 0] >= 0.0)
+            & (uv[:, 0] <= self.intrinsics.width - 1)
+            & (uv[:, 1] >= 0.0)
+            & (uv[:, 1] <= self.intrinsics.height - 1)
+        )
+        if inside.sum() < 3:
+            return None
+        z = np.asarray(depth_at(uv[inside]), dtype=np.float64)
+        z_pred = p_pred[inside, 2]
+        good = np.isfinite(z) & (np.abs(z - z_pred) < DEPTH_GATE_M + DEPTH_GATE_FRACTION * z_pred)
+        if good.sum() < 3:
+            return None
+        points = pixel_rays(self.intrinsics, uv[inside][good]) * z[good, None]
+        _, _, inliers = fit_plane(points, 2.0 * self.config.depth_sigma_m)
+        return points[inliers] if inliers.sum() >= 3 else None
 
     @staticmethod
     def _ippe(X: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -365,12 +387,12 @@ class BoardEstimator:
         t: np.ndarray,
         X: np.ndarray,
         xy: np.ndarray,
-        plane: tuple[np.ndarray, float, np.ndarray, np.ndarray] | None,
+        depth_points: np.ndarray | None,
         iterations: int = 10,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Gauss-Newton on ``exp(δ)·T`` (δ = translation, rotation vector): reprojection residuals
-        (pixels / corner_sigma_px) and, with ``plane`` = (n, d, corner indices, points), the distance
-        of those corners from the depth plane (m / depth_sigma_m)."""
+        """Gauss-Newton on ``exp(δ)·T`` (δ = translation, rotation vector): the corners' reprojection
+        residuals (pixels / corner_sigma_px) and the depth points' distances from the board plane
+        ``n·(q − t)`` with ``n`` = the board's z axis (m / depth_sigma_m)."""
         cfg, intr = self.config, self.intrinsics
         f = np.array([intr.fx, intr.fy]) / cfg.corner_sigma_px
         for _ in range(iterations):
@@ -383,17 +405,15 @@ class BoardEstimator:
             dproj[:, 1, 1] = inv_z
             dproj[:, :, 2] = -p[:, :2] * (inv_z * inv_z)[:, None]
             dp = np.concatenate([np.broadcast_to(np.eye(3), (len(p), 3, 3)), -_skew(p)], axis=2)
-            J_img = (f[None, :, None] * (dproj @ dp)).reshape(-1, 6)
-            residuals, jacobians = [r_img], [J_img]
-            if plane is not None:
-                n, d, idx, _ = plane
-                r_depth = (p[idx] @ n - d) / cfg.depth_sigma_m
-                J_depth = np.einsum("j,nji->ni", n, dp[idx]) / cfg.depth_sigma_m
-                residuals.append(r_depth)
-                jacobians.append(J_depth)
-            r = np.concatenate(residuals)
-            J = np.concatenate(jacobians)
-            delta = np.linalg.lstsq(J, -r, rcond=None)[0]
+            residuals, jacobians = [r_img], [(f[None, :, None] * (dproj @ dp)).reshape(-1, 6)]
+            if depth_points is not None:
+                n = R[:, 2]
+                residuals.append((depth_points - t) @ n / cfg.depth_sigma_m)
+                J = np.concatenate(
+                    [np.broadcast_to(-n, depth_points.shape), np.cross(n, depth_points)], axis=1
+                )
+                jacobians.append(J / cfg.depth_sigma_m)
+            delta = np.linalg.lstsq(np.concatenate(jacobians), -np.concatenate(residuals), rcond=None)[0]
             dR = cv2.Rodrigues(delta[3:])[0]
             R, t = dR @ R, dR @ t + delta[:3]
             if np.linalg.norm(delta) < 1e-10:
@@ -413,8 +433,7 @@ class BoardEstimator:
         detection = self.detect(color_rgb)
         if detection is None:
             return None, None
-        depth = self.corner_depth(detection, depth_m) if depth_m is not None else None
-        pose = self.estimate(detection, depth)
+        pose = self.estimate(detection, self.depth_sampler(depth_m) if depth_m is not None else None)
         if pose is None:
             return None, None
         return self.base_from_board_pose(pose), pose

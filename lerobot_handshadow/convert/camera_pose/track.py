@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_handshadow.convert.camera_pose.marker import BoardEstimator, MarkerConfig
+from lerobot_handshadow.convert.camera_pose.marker import BoardEstimator, MarkerConfig, window_depth
 from lerobot_handshadow.convert.errors import ConversionError
 from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording
 from lerobot_handshadow.types import RigidTransform
@@ -47,8 +47,8 @@ class CameraPoseObservations:
     """(T,) int corners used (0 where none)."""
     reprojection_rms_px: np.ndarray
     """(T,) NaN where none."""
-    depth_corners: np.ndarray
-    """(T,) int corners whose depth refined the pose."""
+    depth_points: np.ndarray
+    """(T,) int depth samples on the board that refined the pose."""
 
 
 def observe_camera_poses(
@@ -67,18 +67,20 @@ def observe_camera_poses(
         detection = estimator.detect(frame.color_rgb)
         pose = None
         if detection is not None:
-            depth = None
+            depth_at = None
             if config.use_depth and frame.depth_raw is not None:
-                windows = recording.aligner.align_window_stack(
-                    frame.depth_raw, detection.uv_px, config.depth_window_px
-                )
-                depth = estimator.window_depth(windows)
-            pose = estimator.estimate(detection, depth)
+                raw = frame.depth_raw
+
+                def depth_at(uv_px: np.ndarray, raw: np.ndarray = raw) -> np.ndarray:
+                    windows = recording.aligner.align_window_stack(raw, uv_px, config.depth_window_px)
+                    return window_depth(windows)
+
+            pose = estimator.estimate(detection, depth_at)
         if pose is None:
             rows.append((frame.t_s, nan44, False, 0, np.nan, 0))
         else:
             T = estimator.base_from_board_pose(pose).matrix
-            rows.append((frame.t_s, T, True, pose.n_corners, pose.reprojection_rms_px, pose.depth_corners))
+            rows.append((frame.t_s, T, True, pose.n_corners, pose.reprojection_rms_px, pose.depth_points))
     if not rows:
         raise MarkerNotFoundError(f"{recording.path}: the recording has no frames on its timeline")
     t_s, T, found, n, rms, depth_n = (np.asarray(c) for c in zip(*rows, strict=True))

@@ -268,7 +268,7 @@ def _plane(
 
 
 MARKER_PX_PER_SQUARE = 64
-"""Texels per board square of the printed board decal (≈ 0.5 mm each for 30 mm squares)."""
+"""Texels per board square of the printed board decal (≈ 0.55 mm each for 35 mm squares)."""
 
 
 def board_decal(config: SampleConfig, T_cam_base: RigidTransform) -> Decal:

@@ -34,7 +34,9 @@ def _rot(axis: tuple[float, float, float], deg: float) -> np.ndarray:
     return cv2.Rodrigues(np.asarray(axis, float) * np.radians(deg))[0]
 
 
-def _view(distance_m: float, tilt_deg: float = -35.0, seed: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _view(
+    distance_m: float, tilt_deg: float = -35.0, seed: int = 1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Image, depth and the true ``T_cam_board`` (4×4) of the page centred ``distance_m`` ahead."""
     R = _rot((1, 0, 0), tilt_deg) @ _rot((0, 0, 1), 10.0)
     centre = np.array([PAGE.shape[1] / 2, PAGE.shape[0] / 2, 0.0]) / PX_PER_M
@@ -49,7 +51,9 @@ def _view(distance_m: float, tilt_deg: float = -35.0, seed: int = 1) -> tuple[np
 def _errors(T: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
     """Position (mm) and rotation (deg) errors."""
     cos = (np.trace(T[:3, :3].T @ T_true[:3, :3]) - 1.0) / 2.0
-    return float(np.linalg.norm(T[:3, 3] - T_true[:3, 3]) * 1e3), float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return float(np.linalg.norm(T[:3, 3] - T_true[:3, 3]) * 1e3), float(
+        np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    )
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +68,9 @@ def test_page_is_true_scale() -> None:
     assert abs(EXACT_DPI - DPI) / DPI < 0.01
     assert PAGE.shape[1] / PX_PER_M == pytest.approx(0.297, abs=1.0 / PX_PER_M)  # A4 landscape
     # The corners found on the flat page are one square apart at that resolution.
-    detection = BoardEstimator(CONFIG, Intrinsics(PAGE.shape[1], PAGE.shape[0], 1.0, 1.0, 0.0, 0.0)).detect(PAGE)
+    detection = BoardEstimator(CONFIG, Intrinsics(PAGE.shape[1], PAGE.shape[0], 1.0, 1.0, 0.0, 0.0)).detect(
+        PAGE
+    )
     assert detection is not None and len(detection.ids) == (CONFIG.squares_x - 1) * (CONFIG.squares_y - 1)
     step = np.diff(detection.uv_px.reshape(CONFIG.squares_y - 1, CONFIG.squares_x - 1, 2)[..., 0], axis=1)
     np.testing.assert_allclose(step, px_per_square, atol=0.1)
@@ -72,53 +78,77 @@ def test_page_is_true_scale() -> None:
 
 @pytest.mark.parametrize("distance_m", [0.3, 0.6, 0.9])
 def test_print_through_a_lens_gives_scale_and_pose(views, distance_m: float) -> None:
-    """0.3–0.9 m, 35° tilt, distortion, blur, noise. Measured (colour + depth): 0.04 / 0.01 / 0.27 mm
-    and 0.06 / 0.14 / 0.11°; bounds 0.6 mm, 0.3° (≈ 2× the worst). The camera–board distance is
+    """0.3–0.9 m, 35° tilt, distortion, blur, noise. Measured (colour + depth): 0.06 / 0.07 / 0.21 mm
+    and 0.02 / 0.05 / 0.09°; bounds 0.5 mm, 0.2° (≈ 2× the worst). The camera–board distance is
     right within 0.02 % (bound 0.1 %): a page printed 1 % off its scale would fail."""
     image, depth, T_true = views[distance_m]
     estimator = BoardEstimator(CONFIG, LENS)
     detection = estimator.detect(image)
     assert detection is not None
-    pose = estimator.estimate(detection, estimator.corner_depth(detection, depth))
-    assert pose is not None and pose.depth_corners >= 6
+    pose = estimator.estimate(detection, estimator.depth_sampler(depth))
+    assert pose is not None and pose.depth_points >= 20
     dt_mm, dr_deg = _errors(pose.T_cam_board.matrix, T_true)
-    assert dt_mm < 0.6, dt_mm
-    assert dr_deg < 0.3, dr_deg
+    assert dt_mm < 0.5, dt_mm
+    assert dr_deg < 0.2, dr_deg
     assert np.linalg.norm(pose.T_cam_board.t_m) == pytest.approx(np.linalg.norm(T_true[:3, 3]), rel=0.001)
 
 
 def test_board_partly_hidden_still_gives_the_pose(views) -> None:
-    """A skin-coloured blob over the right part of the board at 0.6 m: 9 of 24 corners left, in two
-    columns. Measured 0.21 mm, 0.40° (the rotation about the columns is what few corners in a
-    narrow strip pin least); bounds 0.5 mm, 0.8°."""
+    """A skin-coloured blob over the right part of the board at 0.6 m: 10 of 24 corners left, in
+    three columns. Measured 0.10 mm, 0.04° (colour only: 0.34 mm, 0.15°: the depth over the
+    visible part pins the tilt that few corners in a narrow strip leave loose); bounds 0.3 mm, 0.1°."""
     image, depth, T_true = views[0.6]
     estimator = BoardEstimator(CONFIG, LENS)
     full = estimator.detect(image)
     hidden = image.copy()
     u0, u1 = np.percentile(full.uv_px[:, 0], [55, 100])
-    cv2.ellipse(hidden, (int(u1), int(full.uv_px[:, 1].mean())), (int(u1 - u0) + 20, 60), 0, 0, 360,
-                (200, 150, 120), -1)
+    cv2.ellipse(
+        hidden,
+        (int(u1), int(full.uv_px[:, 1].mean())),
+        (int(u1 - u0) + 20, 60),
+        0,
+        0,
+        360,
+        (200, 150, 120),
+        -1,
+    )
     detection = estimator.detect(hidden)
     assert detection is not None and len(detection.ids) < len(full.ids)
-    pose = estimator.estimate(detection, estimator.corner_depth(detection, depth))
+    pose = estimator.estimate(detection, estimator.depth_sampler(depth))
     dt_mm, dr_deg = _errors(pose.T_cam_board.matrix, T_true)
-    assert dt_mm < 0.5 and dr_deg < 0.8, (dt_mm, dr_deg)
+    assert dt_mm < 0.3 and dr_deg < 0.1, (dt_mm, dr_deg)
 
 
-def test_wrong_depth_at_some_corners_is_rejected(views) -> None:
-    """Two corners read a finger 3 cm above the board: the pose is that of the clean depth (same
-    within 0.05 mm / 0.01°), not pulled towards the finger."""
+def test_depth_of_a_hand_over_the_board_is_left_out(views) -> None:
+    """Only the depth image sees a finger 3 cm above the board (a disc over the pattern): its depth
+    samples are dropped and the pose is that of the clean depth (measured identical; bounds 0.05 mm,
+    0.01°), not pulled towards the finger."""
     image, depth, _ = views[0.6]
     estimator = BoardEstimator(CONFIG, LENS)
     detection = estimator.detect(image)
-    clean = estimator.corner_depth(detection, depth)
-    finger = clean.copy()
-    finger[:2] -= 0.03
-    a = estimator.estimate(detection, clean)
-    b = estimator.estimate(detection, finger)
+    finger = depth.copy()
+    centre = detection.uv_px.mean(axis=0).astype(int)
+    disc = np.zeros(depth.shape, np.uint8)
+    cv2.circle(disc, tuple(int(c) for c in centre), 40, 1, -1)
+    finger[disc > 0] -= 0.03
+    a = estimator.estimate(detection, estimator.depth_sampler(depth))
+    b = estimator.estimate(detection, estimator.depth_sampler(finger))
     dt_mm, dr_deg = _errors(a.T_cam_board.matrix, b.T_cam_board.matrix)
-    assert b.depth_corners == a.depth_corners - 2
+    assert b.depth_points < a.depth_points - 5
     assert dt_mm < 0.05 and dr_deg < 0.01, (dt_mm, dr_deg)
+
+
+def test_depth_pins_the_tilt(views) -> None:
+    """At 0.9 m the colour-only pose is off most in distance; the depth over the pattern removes
+    most of it (measured 0.48 → 0.21 mm of the board's position; bound: at most 0.6 of it)."""
+    image, depth, T_true = views[0.9]
+    estimator = BoardEstimator(CONFIG, LENS)
+    detection = estimator.detect(image)
+    colour = _errors(estimator.estimate(detection).T_cam_board.matrix, T_true)[0]
+    with_depth = _errors(
+        estimator.estimate(detection, estimator.depth_sampler(depth)).T_cam_board.matrix, T_true
+    )[0]
+    assert with_depth < 0.6 * colour, (colour, with_depth)
 
 
 def test_no_board_no_pose() -> None:
@@ -141,7 +171,7 @@ def test_board_frame_in_the_base_frame() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"marker_m": 0.03}, "marker_m < square_m"),
+        ({"marker_m": 0.04}, "marker_m < square_m"),
         ({"dictionary": "DICT_9X9"}, "not a cv2.aruco dictionary"),
         ({"min_corners": 3}, "min_corners must be >= 4"),
         ({"depth_window_px": 4}, "depth_window_px must be odd"),
