@@ -84,7 +84,7 @@ class MarkerConfig:
     """Depth noise on the board (m): weight of the depth-plane distance."""
     depth_window_px: int = 5
     """Depth at a corner: median of the valid pixels in this square window."""
-    subpix_window: float = 0.2
+    subpix_window: float = 0.15
     """Corner refinement search half-window as a fraction of a square's side in the image."""
 
     def __post_init__(self) -> None:
@@ -251,8 +251,8 @@ class BoardEstimator:
     def _refine_corners(self, grey: np.ndarray, uv_px: np.ndarray, p_board_m: np.ndarray) -> np.ndarray:
         """Sub-pixel corners with a search window scaled to the board's size in the image
         (``subpix_window`` × the median square side in pixels): OpenCV's fixed small window leaves
-        errors of ≈ 1–2 px on a board 1 m away (measured on a rendered print: 1.0 → 0.25 px RMS; 0.2 was
-        the best of 0.15–0.3 over 0.3–1 m)."""
+        errors of ≈ 1–2 px on a board 1 m away (measured on a rendered print: 1.0 → 0.25 px RMS;
+        0.15–0.2 were best over 0.3–1 m; 0.15 keeps the window off the markers in the white squares)."""
         H, _ = cv2.findHomography(p_board_m[:, :2], uv_px)
         if H is None:
             return uv_px.astype(np.float64)

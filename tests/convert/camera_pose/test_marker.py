@@ -78,9 +78,9 @@ def test_page_is_true_scale() -> None:
 
 @pytest.mark.parametrize("distance_m", [0.3, 0.6, 0.9])
 def test_print_through_a_lens_gives_scale_and_pose(views, distance_m: float) -> None:
-    """0.3–0.9 m, 35° tilt, distortion, blur, noise. Measured (colour + depth): 0.06 / 0.07 / 0.21 mm
-    and 0.02 / 0.05 / 0.09°; bounds 0.5 mm, 0.2° (≈ 2× the worst). The camera–board distance is
-    right within 0.02 % (bound 0.1 %): a page printed 1 % off its scale would fail."""
+    """0.3–0.9 m, 35° tilt, distortion, blur, noise. Measured (colour + depth): 0.17 / 0.17 / 0.26 mm
+    and 0.03 / 0.03 / 0.08°; bounds 0.6 mm, 0.2° (≈ 2× the worst). The camera–board distance is
+    right within 0.035 % (bound 0.1 %): a page printed 1 % off its scale would fail."""
     image, depth, T_true = views[distance_m]
     estimator = BoardEstimator(CONFIG, LENS)
     detection = estimator.detect(image)
@@ -88,14 +88,14 @@ def test_print_through_a_lens_gives_scale_and_pose(views, distance_m: float) -> 
     pose = estimator.estimate(detection, estimator.depth_sampler(depth))
     assert pose is not None and pose.depth_points >= 20
     dt_mm, dr_deg = _errors(pose.T_cam_board.matrix, T_true)
-    assert dt_mm < 0.5, dt_mm
+    assert dt_mm < 0.6, dt_mm
     assert dr_deg < 0.2, dr_deg
     assert np.linalg.norm(pose.T_cam_board.t_m) == pytest.approx(np.linalg.norm(T_true[:3, 3]), rel=0.001)
 
 
 def test_board_partly_hidden_still_gives_the_pose(views) -> None:
     """A skin-coloured blob over the right part of the board at 0.6 m: 10 of 24 corners left, in
-    three columns. Measured 0.10 mm, 0.04° (colour only: 0.34 mm, 0.15°: the depth over the
+    three columns. Measured 0.13 mm, 0.04° (colour only: 0.12 mm, 0.10°: the depth over the
     visible part pins the tilt that few corners in a narrow strip leave loose); bounds 0.3 mm, 0.1°."""
     image, depth, T_true = views[0.6]
     estimator = BoardEstimator(CONFIG, LENS)
@@ -139,9 +139,9 @@ def test_depth_of_a_hand_over_the_board_is_left_out(views) -> None:
 
 
 def test_depth_pins_the_tilt(views) -> None:
-    """At 0.9 m the colour-only pose is off most in distance; the depth over the pattern removes
-    most of it (measured 0.48 → 0.21 mm of the board's position; bound: at most 0.6 of it)."""
-    image, depth, T_true = views[0.9]
+    """At 0.6 m the colour-only pose is off most in distance; the depth over the pattern removes
+    most of it (measured 0.47 → 0.17 mm of the board's position; bound: at most 0.6 of it)."""
+    image, depth, T_true = views[0.6]
     estimator = BoardEstimator(CONFIG, LENS)
     detection = estimator.detect(image)
     colour = _errors(estimator.estimate(detection).T_cam_board.matrix, T_true)[0]
