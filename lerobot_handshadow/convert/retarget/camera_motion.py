@@ -3,7 +3,8 @@
 The raw per-frame poses (:func:`~lerobot_handshadow.convert.camera_pose.track.observe_camera_poses`)
 are written as 6 numbers per frame — the position (m) and the rotation vector (rad) of the
 rotation relative to their chordal mean (head motion stays far from the ±180° wrap) — then short
-losses of the board are bridged with the hand's gap rules (:mod:`.gaps`, ``gaps.bridging``) and
+losses of the board are bridged with the hand's gap length rule (:mod:`.gaps`,
+``gaps.bridging.max_gap_s``; cubic Hermite by default, ``camera_motion.bridging_method``) and
 the track is smoothed (:mod:`.filters`, ``camera_motion.smoothing``). Frames still without a pose
 (the board lost for longer) are invalid: the retargeting treats them like frames without a hand.
 """
@@ -17,7 +18,7 @@ import numpy as np
 
 from lerobot_handshadow.convert.camera_pose.track import CameraPoseObservations, chordal_mean
 from lerobot_handshadow.convert.retarget.filters import SmoothingConfig, smooth
-from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig, bridge_gaps
+from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig, InterpolationMethod, bridge_gaps
 from lerobot_handshadow.types import RigidTransform
 
 
@@ -27,7 +28,17 @@ class CameraMotionConfig:
 
     smoothing: SmoothingConfig = field(default_factory=lambda: SmoothingConfig(cutoff_hz=6.0))
     """Applied to position and rotation vector; the zero-lag 6 Hz default passes head motion
-    (≤ 2 Hz) within 0.1 % and removes the per-frame detection jitter."""
+    (≤ 2 Hz) within 0.1 % and takes off part of the per-frame detection jitter."""
+    bridging_method: InterpolationMethod = "hermite"
+    """How a short loss of the board is bridged (its longest length is the hand's
+    ``gaps.bridging.max_gap_s``): ``hermite`` follows a turning head (a 0.2 s loss in a 0.6 Hz,
+    ±15° turn: ≈ 0.3° worst error, ``linear`` ≈ 1.7°)."""
+
+    def __post_init__(self) -> None:
+        if self.bridging_method not in ("linear", "hermite"):
+            raise ValueError(
+                f"camera_motion.bridging_method must be 'linear' or 'hermite', got {self.bridging_method!r}"
+            )
 
 
 @dataclass
@@ -76,7 +87,7 @@ def filter_camera_poses(
     x = np.full((n, 6), np.nan)
     x[found, :3] = T[found, :3, 3]
     x[found, 3:] = _rotvec(np.einsum("ji,tjk->tik", R_ref, T[found, :3, :3]))
-    x_bridged, bridged = bridge_gaps(observations.t_s, x, found, bridging.max_gap_s, bridging.method)
+    x_bridged, bridged = bridge_gaps(observations.t_s, x, found, bridging.max_gap_s, config.bridging_method)
     valid = found | bridged
     x_smooth = smooth(x_bridged, valid, observations.t_s, config.smoothing)
     out = np.full((n, 4, 4), np.nan)
