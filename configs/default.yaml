@@ -4,6 +4,10 @@
 # (x forward, z up). Units: metres, radians, seconds, pixels unless a name says otherwise.
 # Each section is one pipeline stage's dataclass; its docstrings explain every field:
 #   camera            lerobot_handshadow/convert/camera_pose/extrinsics.py   CameraPoseConfig (see configs/cameras/)
+#   camera.marker     lerobot_handshadow/convert/camera_pose/marker.py   the printed ChArUco board and where it lies
+#                     (mode: marker = a pose per frame from it; python -m lerobot_handshadow.calibrate prints it
+#                     and calibrates a still camera)
+#   camera_motion     lerobot_handshadow/convert/retarget/camera_motion.py (filtering of mode: marker's poses)
 #   detector          lerobot_handshadow/convert/hands/mediapipe_detector.py
 #   selection         lerobot_handshadow/convert/hands/tracking.py (which hand, swap correction)
 #   observe           lerobot_handshadow/convert/observe.py (parallel detectors)
@@ -16,13 +20,42 @@
 #   output            lerobot_handshadow/convert/config.py (dataset contents, units)
 camera:
   look_at_m: null
+  marker:
+    corner_sigma_px: 0.3
+    depth_sigma_m: 0.002
+    depth_window_px: 5
+    dictionary: DICT_4X4_50
+    marker_m: 0.026
+    matrix: null
+    max_reprojection_px: 2.0
+    min_corners: 6
+    origin_base_m:
+    - 0.55
+    - 0.2725
+    - 0.0
+    square_m: 0.035
+    squares_x: 7
+    squares_y: 5
+    subpix_window: 0.15
+    use_depth: true
+    yaw_deg: -90.0
   matrix: null
+  mode: fixed
   position_m: null
   preset: paper_stand
   up:
   - 0.0
   - 0.0
   - 1.0
+camera_motion:
+  bridging_method: hermite
+  smoothing:
+    cutoff_hz: 6.0
+    ema_alpha: 0.8
+    method: zero_lag
+    one_euro_beta: 0.05
+    one_euro_d_cutoff_hz: 1.0
+    one_euro_min_cutoff_hz: 1.0
 deproject:
   max_depth_m: 5.0
   mcp_fallback: true
