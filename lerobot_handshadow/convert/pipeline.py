@@ -151,10 +151,11 @@ def _write_metadata(
         trajectory.save(meta / f"episode_{index:06d}.npz")
         quality.plot_episode(trajectory, fps, meta / f"episode_{index:06d}.png")
     quality.save_reports(reports, meta / "quality.json")
-    fixed = config.camera.mode == "fixed"  # a moving camera: its mean pose in the first episode
-    pose = camera_to_base(config.camera) if fixed else CameraPoseTrack(
-        trajectories[0].T_base_cam, trajectories[0].camera_pose_valid, trajectories[0].camera_pose_valid
-    ).mean()
+    if config.camera.mode == "fixed":
+        pose = camera_to_base(config.camera)
+    else:  # a moving camera: its mean pose in the first episode (each frame's: the episode npz)
+        first = trajectories[0]
+        pose = CameraPoseTrack(first.T_base_cam, first.camera_pose_valid, np.zeros_like(first.keep)).mean()
     camera = CameraModel(recordings[0].color_intrinsics, pose)
     save_camera_model(meta / "camera.json", camera)
     (meta / "config.yaml").write_text(dump_config(config))
