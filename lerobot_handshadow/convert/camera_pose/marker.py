@@ -208,7 +208,8 @@ def fit_plane(points_m: np.ndarray, inlier_m: float) -> tuple[np.ndarray, float,
     n, d = np.zeros(3), 0.0
     for _ in range(2):
         centre = points_m[inliers].mean(axis=0)
-        n = np.linalg.svd(points_m[inliers] - centre)[2][2]
+        offsets = points_m[inliers] - centre
+        n = np.linalg.eigh(offsets.T @ offsets)[1][:, 0]  # the direction of least spread
         d = float(n @ centre)
         if d < 0.0:
             n, d = -n, -d
