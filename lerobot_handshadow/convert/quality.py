@@ -43,6 +43,8 @@ class EpisodeQuality:
     """Mean frame-to-frame change of the commanded end-effector position."""
     ee_jitter_deg: float
     """Mean frame-to-frame change of the commanded end-effector orientation."""
+    camera_lost_frames: int = 0
+    """Kept frames held because a moving camera (``camera.mode: marker``) had no pose there."""
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -81,6 +83,8 @@ def evaluate_episode(
     pos_err_mm = traj.ik_position_error_m[target] * 1e3
     rot_err_deg = np.rad2deg(traj.ik_orientation_error_rad[target])
 
+    camera_lost = 0 if traj.camera_pose_valid is None else int((keep & ~traj.camera_pose_valid).sum())
+
     def stat(values: np.ndarray, fn) -> float:
         return float(fn(values)) if len(values) else float("nan")
 
@@ -101,6 +105,7 @@ def evaluate_episode(
         rms_jerk_smoothed=dict(zip(MOTORS, map(float, rms_jerk(q6, keep & target, fps)), strict=True)),
         ee_jitter_mm=stat(dp_mm, np.mean),
         ee_jitter_deg=stat(dR_deg, np.mean),
+        camera_lost_frames=camera_lost,
     )
 
 
@@ -111,6 +116,7 @@ def format_table(reports: list[EpisodeQuality]) -> str:
         ("detection rate", [f"{r.detection_rate:.1%}" for r in reports]),
         ("valid-target rate", [f"{r.valid_target_rate:.1%}" for r in reports]),
         ("bridged / held frames", [f"{r.bridged_frames} / {r.held_frames}" for r in reports]),
+        ("held: no camera pose", [str(r.camera_lost_frames) for r in reports]),
         ("unreachable frames", [str(r.unreachable_frames) for r in reports]),
         (
             "IK pos. error mean/max (mm)",

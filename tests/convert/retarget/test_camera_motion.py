@@ -15,6 +15,7 @@ from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig, 
 from lerobot_handshadow.convert.camera_pose.track import CameraPoseObservations, rotation_angle_rad
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.observe import HandObservations
+from lerobot_handshadow.convert.quality import evaluate_episode
 from lerobot_handshadow.convert.retarget.camera_motion import (
     CameraMotionConfig,
     CameraPoseTrack,
@@ -132,3 +133,4 @@ def test_frames_without_a_camera_pose_are_held_like_frames_without_a_hand() -> N
     assert not traj.target_valid[30:60].any() and traj.target_valid[:30].all()
     np.testing.assert_array_equal(traj.action[30:60], np.repeat(traj.action[29:30], 30, axis=0))
     assert not traj.camera_pose_valid[30:60].any()
+    assert evaluate_episode(traj, "head", FPS, load_chain()).camera_lost_frames == 30
