@@ -32,6 +32,7 @@ import numpy as np
 from bench_common import BENCH_DIR, machine_info, machine_markdown, markdown_table, write_json
 
 from lerobot_handshadow.calibrate.static import calibrate_recording
+from lerobot_handshadow.convert.actions import retarget
 from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig
 from lerobot_handshadow.convert.camera_pose.marker import (
     M_PER_INCH,
@@ -43,9 +44,11 @@ from lerobot_handshadow.convert.camera_pose.marker import (
 from lerobot_handshadow.convert.camera_pose.track import observe_camera_poses, rotation_angle_rad
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector, save_detections
-from lerobot_handshadow.convert.pipeline import retarget_recording
+from lerobot_handshadow.convert.hands.tracking import HandSelector
+from lerobot_handshadow.convert.observe import observe_hand
+from lerobot_handshadow.convert.pipeline import camera_poses
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
-from lerobot_handshadow.convert.retarget.camera_motion import filter_camera_poses
+from lerobot_handshadow.convert.retarget.camera_motion import CameraPoseTrack, filter_camera_poses
 from lerobot_handshadow.convert.sample.builtin import (
     HeadMotionConfig,
     SampleConfig,
@@ -55,6 +58,7 @@ from lerobot_handshadow.convert.sample.builtin import (
 )
 from lerobot_handshadow.convert.sample.printed_view import PrintViewConfig, render_print
 from lerobot_handshadow.robot.kinematics import load_chain
+from lerobot_handshadow.robot.so101 import MOTORS
 from lerobot_handshadow.types import HandDetection, Intrinsics, RigidTransform
 
 logger = logging.getLogger(__name__)
@@ -104,21 +108,40 @@ def truth_landmarks(bag: Path, truth: SampleTruth) -> Path:
     return path
 
 
-def joints(bag: Path, truth: SampleTruth, camera: CameraPoseConfig) -> tuple[np.ndarray, np.ndarray, object]:
-    """|q − q_true| (deg, T × 6), the frames with a target, and the trajectory."""
-    config = dataclasses.replace(ConvertConfig(), camera=camera)
+def retargeted(bag: Path, truth: SampleTruth) -> dict[str, object]:
+    """Trajectories of one recording, pass 1 once (true pixels, the recording's depth), retargeted
+    with: the renderer's per-frame camera poses, ``camera.mode: marker``'s track, one fixed pose (the
+    mean)."""
+    config = ConvertConfig()
+    marker_config = dataclasses.replace(config, camera=dataclasses.replace(HEAD_CAMERA, mode="marker"))
+    chain = load_chain()
     with open_recording(bag) as rec:
-        traj = retarget_recording(
+        fps = rec.color_fps
+        obs = observe_hand(
             rec,
-            config,
-            rec.color_fps,
-            load_chain(),
             ReplayDetector(truth_landmarks(bag, truth)),
+            HandSelector(config.selection),
+            config.deproject,
+            fps,
             progress=False,
+            config=config.observe,
         )
+        marker_track = camera_poses(rec, marker_config, fps, progress=False)
+    n = len(truth.t_s)
+    true_track = CameraPoseTrack(truth.T_base_cam_frames, np.ones(n, bool), np.zeros(n, bool))
+    fixed = RigidTransform(truth.T_base_cam[:3, :3], truth.T_base_cam[:3, 3])
+    return {
+        label: retarget(obs, config, chain, camera, fps)
+        for label, camera in (("true poses", true_track), ("marker", marker_track), ("fixed", fixed))
+    }
+
+
+def joint_rows(label: str, traj, reference_q: np.ndarray, reference_ee: np.ndarray, chain) -> list[str]:
+    """Per-joint mean |Δq| (deg) and the commanded end-effector's mean distance (mm) to a reference."""
     q = np.concatenate([traj.q_rad, traj.gripper_rad[:, None]], axis=1)
-    q_true = np.concatenate([truth.q_rad, truth.gripper_rad[:, None]], axis=1)
-    return np.degrees(np.abs(q - q_true)), traj.target_valid, traj
+    err = np.degrees(np.abs(q - reference_q)).mean(axis=0)
+    ee_mm = np.linalg.norm(chain.fk(traj.q_rad)[:, :3, 3] - reference_ee, axis=1).mean() * 1e3
+    return [label, *(f"{e:.2f}" for e in err), f"{err[:5].mean():.2f}", f"{ee_mm:.1f}"]
 
 
 def main() -> None:
@@ -182,51 +205,38 @@ def main() -> None:
     print("\n" + markdown_table(["board seen (hand, image edge)", "frames", *header[2:]], rows))
 
     # 2. Commanded joints.
-    runs = {
-        "still camera, true fixed pose": joints(still_bag, still, HEAD_CAMERA),
-        "head motion, camera.mode marker": joints(
-            head_bag, head, dataclasses.replace(HEAD_CAMERA, mode="marker")
-        ),
-        "head motion, one fixed pose (mean)": joints(head_bag, head, HEAD_CAMERA),
-    }
-    both = runs["still camera, true fixed pose"][1] & runs["head motion, camera.mode marker"][1]
+    chain = load_chain()
+    head_runs, still_runs = retargeted(head_bag, head), retargeted(still_bag, still)
+    joint_header = ["commanded joints", *MOTORS, "arm mean °", "EE mm"]
+
+    def q6(traj) -> np.ndarray:
+        return np.concatenate([traj.q_rad, traj.gripper_rad[:, None]], axis=1)
+
     rows = []
-    for label, (err, valid, _) in runs.items():
-        sel = both & valid
-        arm = err[sel, :5]
+    for label, truth, traj in (
+        ("still camera (true pose) vs script", still, still_runs["true poses"]),
+        ("head motion, marker vs script", head, head_runs["marker"]),
+        ("head motion, fixed mean pose vs script", head, head_runs["fixed"]),
+    ):
+        q_true = np.concatenate([truth.q_rad, truth.gripper_rad[:, None]], axis=1)
+        rows.append(joint_rows(label, traj, q_true, truth.T_base_tool[:, :3, 3], chain))
+    reference = head_runs["true poses"]
+    for label in ("marker", "fixed"):
         rows.append(
-            [
-                label,
-                f"{valid.sum()}/{len(valid)}",
-                f"{arm.mean():.3f}",
-                f"{np.median(arm):.3f}",
-                f"{np.percentile(arm, 95):.2f}",
-                f"{arm.max():.2f}",
-                f"{err[sel, 5].mean():.3f}",
-            ]
+            joint_rows(
+                f"head motion, {label} vs the renderer's per-frame poses",
+                head_runs[label],
+                q6(reference),
+                chain.fk(reference.q_rad)[:, :3, 3],
+                chain,
+            )
         )
-        results[label] = {
-            "valid": int(valid.sum()),
-            "arm_mean_deg": float(arm.mean()),
-            "arm_median_deg": float(np.median(arm)),
-        }
+    results["joints"] = rows
+    print("\n" + markdown_table(joint_header, rows))
     print(
-        "\n"
-        + markdown_table(
-            [
-                "commanded joints vs script (true pixel landmarks)",
-                "frames with a target",
-                "arm mean |Δq| °",
-                "median °",
-                "p95 °",
-                "max °",
-                "gripper mean °",
-            ],
-            rows,
-        )
-    )
-    print(
-        f"(statistics over the {int(both.sum())} frames with a target in both the still and the marker run)"
+        "(mean over all frames; hand from the true pixels, depth from the recording. 'vs the renderer's "
+        "per-frame poses': the same observations retargeted with the true camera poses, so only the camera "
+        "pose differs)"
     )
 
     # 3. Static calibration.
