@@ -132,3 +132,27 @@ def test_robust_mean_ignores_a_wrong_frame() -> None:
     assert not mean.inliers[3] and mean.inliers.sum() == 9
     np.testing.assert_allclose(mean.T_base_cam.t_m, np.delete(T[:, :3, 3], 3, axis=0).mean(axis=0))
     assert mean.spread_mm < 1.5 and mean.spread_deg < 1e-6
+
+
+def test_dataset_of_a_moving_camera(head_recording, tmp_path: Path) -> None:
+    """The whole conversion with ``examples/cameras/head_marker.yaml``: the episode's npz holds each
+    frame's camera pose, camera.json the mean pose (measured 0.32 mm from the renderer's mean over
+    these frames; bound 0.7 mm), the quality report no frame held for want of a camera pose."""
+    from lerobot_handshadow.camera.model import load_camera_model
+    from lerobot_handshadow.convert.config import load_config
+    from lerobot_handshadow.convert.pipeline import convert_recordings
+    from lerobot_handshadow.convert.retarget.trajectory import Trajectory
+
+    bag, landmarks, truth = head_recording
+    config = load_config(Path(__file__).resolve().parents[3] / "examples" / "cameras" / "head_marker.yaml")
+    root = tmp_path / "dataset"
+    result = convert_recordings(
+        [bag], "local/head", root, config, detector=ReplayDetector(landmarks), progress=False
+    )
+    meta = root / "meta" / "handshadow"
+    traj = Trajectory.load(meta / "episode_000000.npz")
+    assert traj.T_base_cam.shape == (len(truth.t_s), 4, 4) and traj.camera_pose_valid.all()
+    mean_true = truth.T_base_cam_frames[:, :3, 3].mean(axis=0)
+    camera = load_camera_model(meta / "camera.json")
+    assert np.linalg.norm(camera.T_base_cam.t_m - mean_true) < 0.0007
+    assert result.reports[0].camera_lost_frames == 0
