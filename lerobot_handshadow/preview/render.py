@@ -135,8 +135,8 @@ def render_preview(
                                          unit="frame", disable=not progress)):
             arm.follow(row, frame.q_rad, frame.gripper_rad, 1.0 / source.fps)
             target = frame.target_pose_base
-            hand = draw_hand_panel(frame.color_rgb, frame.uv_px, target, source.camera, arm.gripper_open(),
-                                   config.panels)
+            hand = draw_hand_panel(frame.color_rgb, frame.uv_px, target, frame.camera(source.camera),
+                                   arm.gripper_open(), config.panels)
             depth = depth_panel(frame.depth_m, frame.color_rgb.shape[:2], config.panels)
             canvas = compose([hand, depth, arm.render(row, target)], config.panels.height_px)
             if writer is None:

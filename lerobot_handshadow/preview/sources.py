@@ -23,6 +23,7 @@ import yaml
 
 from lerobot_handshadow.camera.model import CameraModel, load_camera_model
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, ActionUnits, action_to_joints
+from lerobot_handshadow.types import RigidTransform
 
 logger = logging.getLogger(__name__)
 
@@ -47,6 +48,16 @@ class PreviewFrame:
     p_base_m: np.ndarray | None = None
     target_pose_base: np.ndarray | None = None
     """Requested ``gripper_frame_link`` pose, ``None`` (or NaN) where there is none."""
+    T_base_cam: np.ndarray | None = None
+    """(4, 4) this frame's camera pose when the camera moves (``camera.mode: marker``); ``None`` (or
+    NaN): the source's camera model."""
+
+    def camera(self, default: CameraModel | None) -> CameraModel | None:
+        """The camera model to draw this frame with."""
+        if default is None or self.T_base_cam is None or not np.all(np.isfinite(self.T_base_cam)):
+            return default
+        T = self.T_base_cam
+        return CameraModel(default.intrinsics, RigidTransform(T[:3, :3], T[:3, 3]))
 
 
 class PreviewSource(abc.ABC):
@@ -83,7 +94,8 @@ def _load_trajectory_rows(meta_dir: Path, episode: int, n_frames: int) -> dict[s
                 "%s has %d kept frames but the episode has %d: overlays skipped", path, len(rows), n_frames
             )
             return None
-        overlays = {key: data[key][rows] for key in ("uv_px", "p_base_m", "target_pose_base") if key in data}
+        keys = ("uv_px", "p_base_m", "target_pose_base", "T_base_cam")
+        overlays = {key: data[key][rows] for key in keys if key in data}
         if "target_valid" in data:
             overlays["target_valid"] = data["target_valid"][rows]
     return overlays
@@ -145,6 +157,7 @@ class DatasetSource(PreviewSource):
                 target_pose_base=None
                 if target is None or (valid is not None and not valid[k])
                 else target[k],
+                T_base_cam=overlays["T_base_cam"][k] if "T_base_cam" in overlays else None,
             )
 
 
@@ -153,6 +166,7 @@ class BagSource(PreviewSource):
 
     def __init__(self, bag: Path, config_path: Path | None = None, progress: bool = True) -> None:
         from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
+        from lerobot_handshadow.convert.camera_pose.track import chordal_mean
         from lerobot_handshadow.convert.config import load_config
         from lerobot_handshadow.convert.pipeline import retarget_recording
         from lerobot_handshadow.convert.recording.bag_reader import open_recording
@@ -170,7 +184,15 @@ class BagSource(PreviewSource):
         except Exception:
             self._recording.close()
             raise
-        camera = CameraModel(self._recording.color_intrinsics, camera_to_base(config.camera))
+        self._moving = config.camera.mode == "marker"
+        pose = camera_to_base(config.camera)
+        if self._moving:  # the mean pose; each frame is drawn with its own (PreviewFrame.T_base_cam)
+            valid = self._trajectory.camera_pose_valid
+            pose = RigidTransform(
+                chordal_mean(self._trajectory.T_base_cam[valid, :3, :3]),
+                self._trajectory.T_base_cam[valid, :3, 3].mean(axis=0),
+            )
+        camera = CameraModel(self._recording.color_intrinsics, pose)
         super().__init__(Path(bag).name, self._fps, self._trajectory.n_frames, camera)
 
     def __iter__(self) -> Iterator[PreviewFrame]:
@@ -187,6 +209,7 @@ class BagSource(PreviewSource):
                 uv_px=traj.uv_px[i],
                 p_base_m=traj.p_base_m[i],
                 target_pose_base=traj.target_pose_base[i] if traj.target_valid[i] else None,
+                T_base_cam=traj.T_base_cam[i] if self._moving else None,
             )
 
     def close(self) -> None:
