@@ -42,6 +42,23 @@ def _to_int_px(uv_px: np.ndarray) -> np.ndarray:
     return np.round(uv_px).astype(np.int32)
 
 
+def draw_axes(
+    image: np.ndarray, T_base: np.ndarray, camera: CameraModel, length_m: float, thickness_px: int
+) -> None:
+    """Draw the x (red), y (green), z (blue) axes of the base-frame pose ``T_base`` (4×4) into ``image``
+    through ``camera`` (nothing when the pose is NaN or behind the camera)."""
+    if not np.all(np.isfinite(T_base)):
+        return
+    origin = T_base[:3, 3]
+    tips = origin + length_m * T_base[:3, :3].T  # rows: x, y, z axis tips
+    uv = camera.project(np.vstack([origin, tips]))
+    if np.all(np.isfinite(uv)):
+        o = tuple(_to_int_px(uv[0]).tolist())
+        for tip, colour in zip(uv[1:], ((255, 0, 0), (0, 220, 0), (40, 90, 255)), strict=True):
+            end = tuple(_to_int_px(tip).tolist())
+            cv2.arrowedLine(image, o, end, colour, thickness_px, cv2.LINE_AA, 0, 0.2)
+
+
 def draw_hand_panel(
     color_rgb: np.ndarray, uv_px: np.ndarray | None, target_pose_base: np.ndarray | None,
     camera: CameraModel | None, gripper_open: float | None, config: PanelConfig,
@@ -60,14 +77,8 @@ def draw_hand_panel(
         # zero-length segments drawn with a thick round pen are dots, all in one call
         cv2.polylines(image, list(np.stack([dots, dots], axis=1)), False, (255, 40, 40),
                       2 * config.landmark_radius_px, cv2.LINE_AA)
-    if target_pose_base is not None and camera is not None and np.all(np.isfinite(target_pose_base)):
-        origin = target_pose_base[:3, 3]
-        tips = origin + config.axis_length_m * target_pose_base[:3, :3].T  # rows: x, y, z axis tips
-        uv = camera.project(np.vstack([origin, tips]))
-        if np.all(np.isfinite(uv)):
-            o = tuple(_to_int_px(uv[0]).tolist())
-            for tip, colour in zip(uv[1:], ((255, 0, 0), (0, 220, 0), (40, 90, 255)), strict=True):
-                cv2.arrowedLine(image, o, tuple(_to_int_px(tip).tolist()), colour, t + 1, cv2.LINE_AA, 0, 0.2)
+    if target_pose_base is not None and camera is not None:
+        draw_axes(image, target_pose_base, camera, config.axis_length_m, t + 1)
     label = "gripper: --" if gripper_open is None else f"gripper {100.0 * gripper_open:5.1f}% open"
     _label(image, label, row=0)
     if gripper_open is not None:

@@ -16,7 +16,14 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_handshadow.preview.panels import PanelConfig, compose, depth_panel, draw_hand_panel, robot_panel
+from lerobot_handshadow.preview.panels import (
+    PanelConfig,
+    compose,
+    depth_panel,
+    draw_axes,
+    draw_hand_panel,
+    robot_panel,
+)
 from lerobot_handshadow.preview.rerun_log import RerunLogger
 from lerobot_handshadow.preview.sources import PreviewSource
 from lerobot_handshadow.robot.sim_config import SimCameraConfig, SimPhysicsConfig, SimSceneConfig
@@ -27,6 +34,8 @@ logger = logging.getLogger(__name__)
 
 TARGET_RGBA = (0.9, 0.05, 0.05, 1.0)
 ACHIEVED_RGBA = (0.05, 0.75, 0.1, 1.0)
+BOARD_AXIS_M = 0.1
+"""Length of the marker board's drawn axes (m)."""
 
 
 @dataclass
@@ -135,9 +144,16 @@ def render_preview(
                                          unit="frame", disable=not progress)):
             arm.follow(row, frame.q_rad, frame.gripper_rad, 1.0 / source.fps)
             target = frame.target_pose_base
-            hand = draw_hand_panel(frame.color_rgb, frame.uv_px, target, frame.camera(source.camera),
-                                   arm.gripper_open(), config.panels)
+            camera = frame.camera(source.camera)
+            hand = draw_hand_panel(
+                frame.color_rgb, frame.uv_px, target, camera, arm.gripper_open(), config.panels
+            )
             depth = depth_panel(frame.depth_m, frame.color_rgb.shape[:2], config.panels)
+            if source.board_pose_base is not None and camera is not None:  # the marker board's axes
+                for panel in (hand, depth):
+                    draw_axes(
+                        panel, source.board_pose_base, camera, BOARD_AXIS_M, config.panels.line_thickness_px
+                    )
             canvas = compose([hand, depth, arm.render(row, target)], config.panels.height_px)
             if writer is None:
                 size_wh = (canvas.shape[1], canvas.shape[0])

@@ -63,8 +63,13 @@ class PreviewFrame:
 class PreviewSource(abc.ABC):
     """Frames of one episode, with its rate and (optional) camera model."""
 
-    def __init__(self, name: str, fps: float, n_frames: int, camera: CameraModel | None) -> None:
+    def __init__(
+        self, name: str, fps: float, n_frames: int, camera: CameraModel | None,
+        board_pose_base: np.ndarray | None = None,
+    ) -> None:
         self.name, self.fps, self.n_frames, self.camera = name, fps, n_frames, camera
+        self.board_pose_base = board_pose_base
+        """(4, 4) the marker board's pose in the base frame when the camera was tracked from it."""
 
     @abc.abstractmethod
     def __iter__(self) -> Iterator[PreviewFrame]:
@@ -79,6 +84,17 @@ def _dataset_units(meta_dir: Path) -> ActionUnits:
     config = meta_dir / "config.yaml"
     settings = yaml.safe_load(config.read_text()) if config.is_file() else None
     return ActionUnits((settings or {}).get("output", {}).get("units", ActionUnits.DEGREES))
+
+
+def _board_pose(meta_dir: Path) -> np.ndarray | None:
+    """The marker board's pose (4×4, base frame) if the converter tracked the camera from it."""
+    path = meta_dir / "config.yaml"
+    settings = (yaml.safe_load(path.read_text()) or {}) if path.is_file() else {}
+    if settings.get("camera", {}).get("mode") != "marker":
+        return None
+    from lerobot_handshadow.convert.config import load_config
+
+    return load_config(path).camera.marker.T_base_board.matrix
 
 
 def _load_trajectory_rows(meta_dir: Path, episode: int, n_frames: int) -> dict[str, np.ndarray] | None:
@@ -136,7 +152,8 @@ class DatasetSource(PreviewSource):
         self._overlays = _load_trajectory_rows(meta_dir, episode, n_frames)
         camera_path = meta_dir / "camera.json"
         camera = load_camera_model(camera_path) if camera_path.is_file() else None
-        super().__init__(f"{repo_id} episode {episode}", float(meta.fps), n_frames, camera)
+        name = f"{repo_id} episode {episode}"
+        super().__init__(name, float(meta.fps), n_frames, camera, _board_pose(meta_dir))
 
     def __iter__(self) -> Iterator[PreviewFrame]:
         image_key, depth_key = self._keys
@@ -193,7 +210,8 @@ class BagSource(PreviewSource):
                 self._trajectory.T_base_cam[valid, :3, 3].mean(axis=0),
             )
         camera = CameraModel(self._recording.color_intrinsics, pose)
-        super().__init__(Path(bag).name, self._fps, self._trajectory.n_frames, camera)
+        board = config.camera.marker.T_base_board.matrix if self._moving else None
+        super().__init__(Path(bag).name, self._fps, self._trajectory.n_frames, camera, board)
 
     def __iter__(self) -> Iterator[PreviewFrame]:
         traj = self._trajectory

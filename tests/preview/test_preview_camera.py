@@ -25,3 +25,19 @@ def test_frame_camera_uses_the_frames_own_pose() -> None:
     assert _frame(None).camera(default) is default
     assert _frame(np.full((4, 4), np.nan)).camera(default) is default
     assert _frame(moved).camera(None) is None
+
+
+def test_board_axes_are_drawn_with_the_frames_camera() -> None:
+    """The board lying 0.5 m ahead of the frame's camera: its axes land at the image centre."""
+    from lerobot_handshadow.preview.panels import draw_axes
+
+    intr = Intrinsics(64, 48, 60.0, 60.0, 31.5, 23.5)
+    camera = CameraModel(intr, RigidTransform.identity())
+    board = np.eye(4)
+    board[:3, 3] = (0.0, 0.0, 0.5)
+    image = np.zeros((48, 64, 3), np.uint8)
+    draw_axes(image, board, camera, 0.05, 1)
+    assert image[23:25, 31:33].any() and image[:, :20].sum() == 0  # from the centre, x axis to the right
+    untouched = np.zeros_like(image)
+    draw_axes(untouched, np.full((4, 4), np.nan), camera, 0.05, 1)
+    assert not untouched.any()
