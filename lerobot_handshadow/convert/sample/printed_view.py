@@ -10,6 +10,7 @@ rows, z into the paper; metres, origin at pixel [0, 0]'s outer corner) to the ca
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -35,6 +36,21 @@ class PrintViewConfig:
     seed: int = 0
 
 
+@functools.lru_cache(maxsize=2)
+def _subpixel_rays(intrinsics: Intrinsics, k: int) -> np.ndarray:
+    """(H·W·k², 3) rays ``(x, y, 1)`` through ``k × k`` points per pixel (the lens undone), cached:
+    undistorting them is most of a render's cost and the same for every view of one camera."""
+    h, w = intrinsics.height, intrinsics.width
+    sub = (np.arange(k) + 0.5) / k - 0.5
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    shape = (h, w, k, k)
+    uu = np.broadcast_to(u[..., None, None] + sub[None, None, None, :], shape)
+    vv = np.broadcast_to(v[..., None, None] + sub[None, None, :, None], shape)
+    rays = pixel_rays(intrinsics, np.stack([uu, vv], axis=-1).reshape(-1, 2))
+    rays.setflags(write=False)
+    return rays
+
+
 def render_print(
     page: np.ndarray,
     px_per_m: float,
@@ -46,13 +62,7 @@ def render_print(
     ((h, w) uint8, ``px_per_m`` pixels per metre: its true print scale) at ``T_cam_print``."""
     h, w = intrinsics.height, intrinsics.width
     k = config.supersample
-    sub = (np.arange(k) + 0.5) / k - 0.5
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    shape = (h, w, k, k)
-    uu = np.broadcast_to(u[..., None, None] + sub[None, None, None, :], shape)
-    vv = np.broadcast_to(v[..., None, None] + sub[None, None, :, None], shape)
-    uv = np.stack([uu, vv], axis=-1)
-    rays = pixel_rays(intrinsics, uv.reshape(-1, 2))
+    rays = _subpixel_rays(intrinsics, k)
     R, t = T_cam_print.R, T_cam_print.t_m
     n = R[:, 2]
     d = float(n @ t)
