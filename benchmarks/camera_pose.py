@@ -117,14 +117,16 @@ def retargeted(bag: Path, truth: SampleTruth) -> dict[str, object]:
     chain = load_chain()
     with open_recording(bag) as rec:
         fps = rec.color_fps
+        detector = ReplayDetector(truth_landmarks(bag, truth))
         obs = observe_hand(
             rec,
-            ReplayDetector(truth_landmarks(bag, truth)),
+            detector,
             HandSelector(config.selection),
             config.deproject,
             fps,
             progress=False,
             config=config.observe,
+            lift=config.lift,
         )
         marker_track = camera_poses(rec, marker_config, fps, progress=False)
     n = len(truth.t_s)

@@ -9,7 +9,7 @@ import numpy as np
 
 from lerobot_handshadow.convert.camera_pose.marker import MarkerConfig
 from lerobot_handshadow.convert.camera_pose.track import MeanPose, observe_camera_poses, robust_mean_pose
-from lerobot_handshadow.convert.recording.bag_reader import open_recording
+from lerobot_handshadow.convert.recording.sources import open_recording
 
 logger = logging.getLogger(__name__)
 

@@ -10,9 +10,11 @@ saves the episode with them while pass 1 of the next recording starts.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
-from dataclasses import dataclass
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -22,20 +24,24 @@ from lerobot_handshadow.convert.actions import retarget
 from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
 from lerobot_handshadow.convert.camera_pose.track import observe_camera_poses
 from lerobot_handshadow.convert.config import ConvertConfig, dump_config
-from lerobot_handshadow.convert.dataset.dataset_writer import (
-    HANDSHADOW_META,
-    atomic_dataset_root,
-    check_root,
-    scratch_folder,
-)
+from lerobot_handshadow.convert.dataset.dataset_root import atomic_dataset_root, check_root, validate_repo_id
+from lerobot_handshadow.convert.dataset.dataset_writer import HANDSHADOW_META
 from lerobot_handshadow.convert.dataset.episode_writer import EpisodeWriter
 from lerobot_handshadow.convert.dataset.spec import DatasetSpec
-from lerobot_handshadow.convert.errors import ConversionError
+from lerobot_handshadow.convert.errors import (
+    ConversionError,
+    DatasetWriteError,
+    NoEpisodeError,
+    held_interrupts,
+)
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
-from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, open_recording
+from lerobot_handshadow.convert.recording.bag_reader import RecordingError
+from lerobot_handshadow.convert.recording.base import Recording
+from lerobot_handshadow.convert.recording.sources import open_recording
+from lerobot_handshadow.convert.recording.timeline import rate_disagrees
 from lerobot_handshadow.convert.retarget.camera_motion import CameraPoseTrack, filter_camera_poses
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
@@ -46,15 +52,20 @@ __all__ = ["ConversionError", "ConversionResult", "convert_recordings", "retarge
 
 logger = logging.getLogger(__name__)
 
+OnError = Literal["fail", "skip"]
+"""What a recording that cannot be converted does to the run: fail it, or be left out and reported."""
+
 
 @dataclass
 class ConversionResult:
     root: Path
     reports: list[quality.EpisodeQuality]
+    skipped: list[quality.SkippedRecording] = field(default_factory=list)
+    """Recordings left out with ``on_error="skip"``, each with its error."""
 
 
 def camera_poses(
-    recording: RealSenseRecording, config: ConvertConfig, fps: float, progress: bool = True
+    recording: Recording, config: ConvertConfig, fps: float, progress: bool = True
 ) -> RigidTransform | CameraPoseTrack:
     """The camera's pose for ``retarget``: the configured fixed pose, or (``camera.mode: marker``) the
     board's per-frame poses, bridged and filtered (a second decoding pass over the recording)."""
@@ -65,7 +76,7 @@ def camera_poses(
 
 
 def retarget_recording(
-    recording: RealSenseRecording,
+    recording: Recording,
     config: ConvertConfig,
     fps: float,
     chain: SerialChain,
@@ -79,19 +90,21 @@ def retarget_recording(
     ``on_frame(index, hand_accepted)`` is called after pass 1 has processed each timeline frame.
     """
     observe = config.observe
-    if detector is not None:
-        detectors = [detector]
-    else:
-        detectors = [MediaPipeHandDetector(config.detector) for _ in range(observe.detect_workers)]
+    detectors: list[HandDetector] = [] if detector is None else [detector]
     try:
+        if detector is None:
+            with held_interrupts():  # a stop signal inside MediaPipe's start can crash it: after
+                for _ in range(observe.detect_workers):
+                    detectors.append(MediaPipeHandDetector(config.detector))
         obs = observe_hand(
             recording, detectors, HandSelector(config.selection), config.deproject, fps, progress, observe,
-            on_frame,
+            on_frame, config.lift,
         )
     finally:
         if detector is None:
-            for own in detectors:
-                own.close()
+            with held_interrupts():
+                for own in detectors:
+                    own.close()
     if not obs.detected.any():
         raise ConversionError(f"{recording.path}: no hand was detected in any of its {len(obs.t_s)} frames")
     traj = retarget(obs, config, chain, camera_poses(recording, config, fps, progress), fps)
@@ -105,7 +118,7 @@ def retarget_recording(
 
 def _convert_episode(
     writer: EpisodeWriter,
-    recording: RealSenseRecording,
+    recording: Recording,
     config: ConvertConfig,
     fps: float,
     chain: SerialChain,
@@ -138,11 +151,12 @@ def _convert_episode(
 
 def _write_metadata(
     staging: Path,
-    recordings: list[RealSenseRecording],
+    recordings: list[Recording],
     trajectories: list[Trajectory],
     reports: list[quality.EpisodeQuality],
     config: ConvertConfig,
     fps: float,
+    skipped: list[quality.SkippedRecording],
 ) -> None:
     """Our files beside LeRobot's: per-episode trajectories and plots, quality, camera, config."""
     meta = staging / HANDSHADOW_META
@@ -151,6 +165,7 @@ def _write_metadata(
         trajectory.save(meta / f"episode_{index:06d}.npz")
         quality.plot_episode(trajectory, fps, meta / f"episode_{index:06d}.png")
     quality.save_reports(reports, meta / "quality.json")
+    quality.save_skipped(skipped, meta / "skipped.json")
     if config.camera.mode == "fixed":
         pose = camera_to_base(config.camera)
     else:  # a moving camera: its mean pose in the first episode (each frame's: the episode npz)
@@ -162,6 +177,27 @@ def _write_metadata(
     (meta / "recordings.txt").write_text("\n".join(str(r.path.resolve()) for r in recordings) + "\n")
 
 
+def _warn_if_rate_disagrees(recording: Recording, fps: float) -> None:
+    """One warning when a recording's frame times disagree with the rate its stream declares."""
+    measured = recording.measured_color_fps
+    if measured is None or not rate_disagrees(recording.color_fps, measured):
+        return
+    slots = math.floor(recording.duration_s * fps + 0.5) + 1  # a slot ≤ ½ period past the last frame
+    kept = min(recording.n_color_frames, slots)
+    logger.warning(
+        "%s: the colour stream declares %g fps but its frame times are %.1f ms apart (%.3g fps); "
+        "the %g fps timeline keeps about %d of its %d frames (pass --fps %d to keep every frame)",
+        recording.path,
+        recording.color_fps,
+        1e3 / measured,
+        measured,
+        fps,
+        kept,
+        recording.n_color_frames,
+        round(measured),
+    )
+
+
 def convert_recordings(
     bags: list[Path],
     repo_id: str,
@@ -171,46 +207,78 @@ def convert_recordings(
     push_to_hub: bool = False,
     detector: HandDetector | None = None,
     progress: bool = True,
+    on_error: OnError = "fail",
+    inputs: Sequence[Path] = (),
 ) -> ConversionResult:
     """Convert ``bags`` (one episode each) into a LeRobotDataset at ``root``.
 
-    Nothing is left at ``root`` unless every recording converts; an existing dataset there is
-    replaced only with ``overwrite`` and only once the new one is complete.
+    Nothing is left at ``root`` unless every recording converts (``on_error="fail"``) or at least
+    one does (``"skip"``: a recording that cannot be read or gives no episode is left out, with its
+    error in the report). An existing dataset there is replaced only with ``overwrite``, only if it
+    is a LeRobot dataset holding none of the inputs (``bags`` and the other input files ``inputs``,
+    e.g. landmarks), and only once the new one is complete
+    (:mod:`~lerobot_handshadow.convert.dataset.dataset_root`).
     """
     if not bags:
         raise ValueError("no recordings given")
-    check_root(root, overwrite)  # fail before any work
-    recordings = [open_recording(path) for path in bags]  # validates every bag before any work
+    validate_repo_id(repo_id)
+    inputs = [*bags, *inputs]
+    root = check_root(root, overwrite, inputs)  # fail before any work
+    skipped: list[quality.SkippedRecording] = []
+    recordings = _open_all(bags, config, on_error, skipped)  # validates every bag before any work
     try:
         fps = config.fps or recordings[0].color_fps
         if round(fps) != fps:
             raise ValueError(f"LeRobot datasets need an integer fps, got {fps}; pass --fps")
+        for recording in recordings:
+            _warn_if_rate_disagrees(recording, fps)
+        fastest = max(recordings, key=_frame_rate)
+        if fps > _frame_rate(fastest) * (1 + 1e-6):
+            raise ValueError(
+                f"--fps {fps:g} is above the {_frame_rate(fastest):g} fps of {fastest.path}'s colour "
+                "frames: every extra frame would be a duplicate; give at most that rate"
+            )
+        config.check_rate(fps)
         sizes = {(r.color_intrinsics.width, r.color_intrinsics.height) for r in recordings}
         if len(sizes) != 1:
             raise ValueError(
                 f"all recordings of one dataset need the same colour resolution, got {sorted(sizes)}"
             )
         width, height = sizes.pop()
-        with atomic_dataset_root(root, overwrite) as staging, scratch_folder(staging) as scratch:
+        with atomic_dataset_root(root, overwrite, inputs) as work:
+            staging = work.dataset
             spec = DatasetSpec(
-                repo_id, staging, scratch, int(fps), height, width, config.output, config.task, config.urdf
+                repo_id, staging, work.scratch, int(fps), height, width, config.output, config.task,
+                config.urdf, config.recording,
             )
-            writer = EpisodeWriter(spec, progress)  # first: its imports take seconds, on the other core
+            writer: EpisodeWriter | None = None
             trajectories: list[Trajectory] = []
             try:
+                # First: its imports take seconds, on the other core. Held: a writer given its
+                # dataset is one this run closes.
+                with held_interrupts():
+                    writer = EpisodeWriter(spec, progress)
                 chain = load_chain(config.urdf or BUILTIN_URDF)
+                converted: list[Recording] = []
                 for recording in recordings:
-                    trajectories.append(
-                        _convert_episode(writer, recording, config, fps, chain, detector, progress)
-                    )
+                    try:
+                        trajectories.append(
+                            _convert_episode(writer, recording, config, fps, chain, detector, progress)
+                        )
+                        converted.append(recording)
+                    except (RecordingError, ConversionError) as err:
+                        _skip_or_raise(recording.path, err, on_error, skipped)
+                if not converted:
+                    raise NoEpisodeError(_none_converted(skipped), skipped)
                 reports = [
                     quality.evaluate_episode(t, r.path.name, fps, chain)
-                    for t, r in zip(trajectories, recordings, strict=True)
+                    for t, r in zip(trajectories, converted, strict=True)
                 ]
-                writer.wait_created()
-                _write_metadata(staging, recordings, trajectories, reports, config, fps)  # while it encodes
+                writer.wait_created()  # then our files go in while it encodes
+                _write_metadata(staging, converted, trajectories, reports, config, fps, skipped)
             except BaseException:
-                writer.close(failed=True)
+                if writer is not None:
+                    writer.close(failed=True)
                 raise
             writer.close()
     finally:
@@ -220,4 +288,44 @@ def convert_recordings(
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         LeRobotDataset(repo_id, root=root).push_to_hub()
-    return ConversionResult(root=root, reports=reports)
+    return ConversionResult(root=root, reports=reports, skipped=skipped)
+
+
+def _frame_rate(recording: Recording) -> float:
+    """The colour stream's rate: the declared one, or the frame times' if they are faster."""
+    return max(recording.color_fps, recording.measured_color_fps or 0.0)
+
+
+def _open_all(
+    bags: list[Path], config: ConvertConfig, on_error: OnError, skipped: list[quality.SkippedRecording]
+) -> list[Recording]:
+    """Open (and so validate) every recording; with ``"skip"`` the unreadable ones are reported."""
+    recordings = []
+    try:
+        for path in bags:
+            try:
+                recordings.append(open_recording(path, config.recording))
+            except RecordingError as err:
+                _skip_or_raise(path, err, on_error, skipped)
+    except BaseException:
+        for recording in recordings:
+            recording.close()
+        raise
+    if not recordings:
+        raise NoEpisodeError(_none_converted(skipped), skipped)
+    return recordings
+
+
+def _skip_or_raise(
+    path: Path, err: Exception, on_error: OnError, skipped: list[quality.SkippedRecording]
+) -> None:
+    """Record ``err`` of recording ``path`` as skipped, or re-raise it (and any writer failure)."""
+    if on_error == "fail" or isinstance(err, DatasetWriteError):
+        raise err
+    logger.warning("skipping %s: %s", path, err)
+    skipped.append(quality.SkippedRecording(str(path), str(err)))
+
+
+def _none_converted(skipped: list[quality.SkippedRecording]) -> str:
+    reasons = "; ".join(f"{Path(s.recording).name}: {s.error}" for s in skipped)
+    return f"none of the {len(skipped)} recordings gave an episode ({reasons})"

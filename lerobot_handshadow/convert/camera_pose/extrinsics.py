@@ -59,6 +59,8 @@ class CameraPoseConfig:
     def __post_init__(self) -> None:
         if self.mode not in ("fixed", "marker"):
             raise ValueError(f"camera.mode must be 'fixed' or 'marker', got {self.mode!r}")
+        if self.matrix is not None or self.position_m is not None or self.look_at_m is not None:
+            object.__setattr__(self, "preset", None)  # a pose is given: the (default) preset is not used
 
 
 def look_at_transform(position_m: np.ndarray, look_at_m: np.ndarray, up: np.ndarray) -> RigidTransform:

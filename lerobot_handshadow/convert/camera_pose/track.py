@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from lerobot_handshadow.convert.camera_pose.marker import BoardEstimator, MarkerConfig, window_depth
 from lerobot_handshadow.convert.errors import ConversionError
-from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording
+from lerobot_handshadow.convert.recording.base import Recording
 from lerobot_handshadow.types import RigidTransform
 
 logger = logging.getLogger(__name__)
@@ -52,7 +52,7 @@ class CameraPoseObservations:
 
 
 def observe_camera_poses(
-    recording: RealSenseRecording, config: MarkerConfig, fps: float, progress: bool = True
+    recording: Recording, config: MarkerConfig, fps: float, progress: bool = True
 ) -> CameraPoseObservations:
     """The board's camera pose in every timeline frame of ``recording``; raises
     :class:`MarkerNotFoundError` (naming the recording) when no frame shows the board."""

@@ -29,7 +29,8 @@ class JointSmoothingConfig:
 
     method: Literal["zero_lag", "ema", "none"] = "zero_lag"
     cutoff_hz: float = 4.0
-    """zero_lag: −6 dB frequency (hand motion of a pick-and-place is mostly below 2 Hz)."""
+    """zero_lag: −6 dB frequency (hand motion of a pick-and-place is mostly below 2 Hz); lowered to
+    ``0.8 · fps / 2`` with a note where the frame rate cannot carry it (2.4 Hz at 6 fps)."""
     ema_alpha: float = 0.5
     """ema: weight of the new sample (the paper's α_IK)."""
     max_velocity_rad_s: tuple[float, ...] = (4.0, 4.0, 4.0, 4.0, 4.0, 4.0)
@@ -42,7 +43,12 @@ class JointSmoothingConfig:
             raise ValueError(
                 f"JointSmoothingConfig.method must be 'zero_lag', 'ema' or 'none', got {self.method!r}"
             )
-        if len(self.max_velocity_rad_s) != len(MOTORS) or min(self.max_velocity_rad_s) <= 0.0:
+        if not self.cutoff_hz > 0 or not 0 < self.ema_alpha <= 1:
+            raise ValueError(
+                f"JointSmoothingConfig: cutoff_hz must be > 0 (got {self.cutoff_hz}) and ema_alpha in "
+                f"(0, 1] (got {self.ema_alpha})"
+            )
+        if len(self.max_velocity_rad_s) != len(MOTORS) or not min(self.max_velocity_rad_s) > 0.0:
             raise ValueError(
                 f"JointSmoothingConfig.max_velocity_rad_s needs {len(MOTORS)} positive values "
                 f"({', '.join(MOTORS)}), got {self.max_velocity_rad_s}"

@@ -155,4 +155,4 @@ def test_dataset_of_a_moving_camera(head_recording, tmp_path: Path) -> None:
     mean_true = truth.T_base_cam_frames[:, :3, 3].mean(axis=0)
     camera = load_camera_model(meta / "camera.json")
     assert np.linalg.norm(camera.T_base_cam.t_m - mean_true) < 0.0007
-    assert result.reports[0].camera_lost_frames == 0
+    assert result.reports[0].frames_by_reason["no camera pose"] == 0
