@@ -28,6 +28,7 @@ from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig
 from lerobot_handshadow.convert.lift.config_lift import LiftConfig
 from lerobot_handshadow.convert.observe import ObserveConfig
 from lerobot_handshadow.convert.recording.sources import RecordingConfig
+from lerobot_handshadow.convert.retarget.camera_motion import CameraMotionConfig
 from lerobot_handshadow.convert.retarget.filters import SmoothingConfig, butterworth2
 from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig
 from lerobot_handshadow.convert.retarget.gripper import GripperConfig
@@ -62,6 +63,8 @@ class ConvertConfig:
     urdf: str | None = None
     """SO-101 URDF for kinematics (your calibrated one); default: the built-in official geometry."""
     camera: CameraPoseConfig = field(default_factory=CameraPoseConfig)
+    camera_motion: CameraMotionConfig = field(default_factory=CameraMotionConfig)
+    """Filtering of the per-frame camera poses of ``camera.mode: marker``."""
     detector: MediaPipeDetectorConfig = field(default_factory=lambda: MediaPipeDetectorConfig(num_hands=1))
     """One hand: MediaPipe then only tracks (≈ 15 ms/frame instead of ≈ 40 with a palm search every frame).
     Set ``num_hands: 2`` when both hands are in view and ``selection.follow`` must pick one by label."""
@@ -94,7 +97,8 @@ class ConvertConfig:
         smoothing cutoff you set must lie below the Nyquist frequency ``fps / 2``. A default cutoff
         the rate cannot carry is lowered instead, with a note (``filters.usable_cutoff_hz``)."""
         for key, smoothing in (("landmark_smoothing", self.landmark_smoothing),
-                               ("joint_smoothing", self.joint_smoothing)):
+                               ("joint_smoothing", self.joint_smoothing),
+                               ("camera_motion.smoothing", self.camera_motion.smoothing)):
             default = type(smoothing)().cutoff_hz
             if smoothing.method == "zero_lag" and smoothing.cutoff_hz != default:
                 try:

@@ -9,12 +9,13 @@ import numpy as np
 
 FRAME_REASONS = (
     "target", "no detection", "rejected by selection", "no depth at the hand", "lift fit rejected",
-    "degenerate frame", "landmarks missing", "below the floor", "unreachable",
+    "degenerate frame", "landmarks missing", "below the floor", "unreachable", "no camera pose",
 )
 """``Trajectory.frame_reason`` values: the frame had a target as asked; or why it had none (no hand
 detected; detected but not the followed one; too little depth at the hand; the lift's fit rejected;
 the hand frame degenerate; thumb/index knuckles missing); or its target was changed (raised to the
-IK's floor; not reachable, moved to the nearest reachable point)."""
+IK's floor; not reachable, moved to the nearest reachable point); or a moving camera
+(``camera.mode: marker``) had no pose (the marker board lost for longer than the gaps bridge)."""
 
 
 @dataclass
@@ -74,6 +75,11 @@ class Trajectory:
     """(T,) int8 index into ``hand_pose.TARGET_PATHS`` (how the hand frame was built; 0 = no target)."""
     frame_reason: np.ndarray | None = None
     """(T,) int8 index into :data:`FRAME_REASONS`."""
+    T_base_cam: np.ndarray | None = None
+    """(T, 4, 4) the camera's pose used in each frame (constant for a fixed camera; NaN where a
+    moving camera had no pose)."""
+    camera_pose_valid: np.ndarray | None = None
+    """(T,) bool: the frame had a camera pose (False: held like a frame without a hand)."""
 
     @property
     def n_frames(self) -> int:
