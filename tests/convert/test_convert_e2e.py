@@ -79,15 +79,14 @@ def test_dataset_is_complete_and_valid(converted_dataset) -> None:
 def test_features_match_a_dataset_lerobot_record_writes(converted_dataset, tmp_path: Path) -> None:
     """Replay our dataset through the real lerobot-record on a mocked so101_follower and compare."""
     out = tmp_path / "recorded"
+    first = _table(converted_dataset.root, converted_dataset.repo_id)[1][0]
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     n = int(converted_dataset.trajectory.keep.sum())
     env.update(
         HANDSHADOW_BUS_LOG=str(tmp_path / "bus.jsonl"),
         HF_LEROBOT_HOME=str(tmp_path / "hf"),
         HF_LEROBOT_CALIBRATION=str(tmp_path / "calibration"),
-        HANDSHADOW_BUS_START=json.dumps(
-            list(map(float, _table(converted_dataset.root, converted_dataset.repo_id)[1][0]))
-        ),
+        HANDSHADOW_BUS_START=json.dumps(list(map(float, first))),
     )
     cmd = [
         sys.executable,
@@ -101,6 +100,7 @@ def test_features_match_a_dataset_lerobot_record_writes(converted_dataset, tmp_p
         f"--teleop.root={converted_dataset.root}",
         "--teleop.lead_in_s=0",
         "--teleop.max_step=20",  # the 15 fps source moves up to 11 units per frame
+        f"--teleop.start_action=[{', '.join(repr(float(v)) for v in first)}]",  # no approach ramp
         "--dataset.repo_id=local/recorded",
         f"--dataset.root={out}",
         f"--dataset.fps={converted_dataset.fps}",
