@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import cv2
 import numpy as np
 from rosbags.rosbag1 import Reader, Writer
 
@@ -92,3 +93,21 @@ def corrupt_record(good: Path, dst: Path, topic_suffix: str = "Color_0/image/dat
     data[offset : offset + 16] = b"\xff" * 16
     dst.write_bytes(bytes(data))
     return dst
+
+
+def hand_video_bag(video: Path, bag: Path, n_frames: int) -> None:
+    """The real hand video (resized to 640×360) as an SDK bag, with a constructed depth image: a
+    surface 0.45 m in front of the camera (where a hand under a head-mounted camera would be)."""
+    intr = Intrinsics(640, 360, 460.0, 460.0, 319.5, 179.5)
+    depth = np.full((intr.height, intr.width), 450, dtype=np.uint16)
+    capture = cv2.VideoCapture(str(video))
+    with RealSenseBagWriter(bag, intr, intr, RigidTransform.identity(), 0.001) as writer:
+        for k in range(n_frames):
+            ok, bgr = capture.read()
+            assert ok, f"could not read frame {k} of {video}"
+            rgb = cv2.cvtColor(
+                cv2.resize(bgr, (intr.width, intr.height), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB
+            )
+            writer.add_depth(k / 30.0, depth)
+            writer.add_color(k / 30.0, rgb)
+    capture.release()

@@ -16,9 +16,10 @@ PACKAGE = Path(__file__).resolve().parents[1] / "lerobot_handshadow"
 STAGES = ("depth", "recording", "hands", "camera_pose", "retarget", "dataset", "sample")
 """The converter's stage folders in data-flow order: a stage imports only the stages before it."""
 
-SHARED = ("lerobot_handshadow.types", "lerobot_handshadow.camera", "lerobot_handshadow.robot",
-          "lerobot_handshadow.convert.errors")
-"""What every stage may use: shared types, camera geometry, the robot, the conversion's errors."""
+SHARED = ("lerobot_handshadow.types", "lerobot_handshadow.console", "lerobot_handshadow.camera",
+          "lerobot_handshadow.robot", "lerobot_handshadow.convert.errors")
+"""What every stage may use: shared types, the console's logging, camera geometry, the robot, the
+conversion's errors."""
 
 
 def _module_name(path: Path) -> str:
@@ -92,7 +93,8 @@ def test_every_stage_says_what_it_takes_and_gives(stage: str) -> None:
 
 
 def test_shared_packages_do_not_import_the_converter_or_preview() -> None:
-    shared = ("lerobot_handshadow.types", "lerobot_handshadow.camera", "lerobot_handshadow.robot")
+    shared = ("lerobot_handshadow.types", "lerobot_handshadow.console", "lerobot_handshadow.camera",
+              "lerobot_handshadow.robot")
     above = ("lerobot_handshadow.convert", "lerobot_handshadow.preview")
     wrong = [f"{m} imports {t}" for m, ts in _imports().items() if m.startswith(shared)
              for t in ts if t.startswith(above)]

@@ -7,6 +7,7 @@ import logging
 import tempfile
 from pathlib import Path
 
+from lerobot_handshadow.console import configure_logging
 from lerobot_handshadow.convert.dataset.fast_exit import exit_now
 from lerobot_handshadow.convert.dataset.writer_process import warm_writer
 
@@ -83,7 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--depth-video", action="store_true", help="also store the aligned depth as a LeRobot depth video"
     )
     opts.add_argument("--no-progress", action="store_true", help="no progress bars")
-    opts.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    opts.add_argument(
+        "-v", "--verbose", action="store_true",
+        help="debug logging, with the log lines of LeRobot, MediaPipe and other libraries",
+    )
     return parser
 
 
@@ -107,11 +111,7 @@ def collect_bags(paths: list[Path]) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-        datefmt="%H:%M:%S",
-    )
+    configure_logging(logging.DEBUG if args.verbose else logging.INFO)
     if bool(args.bag) == args.sample:
         build_parser().error("give --bag PATH (one or more) or --sample")
     if args.landmarks and (args.sample or len(args.bag) != 1):

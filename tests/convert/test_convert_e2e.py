@@ -8,18 +8,16 @@ import subprocess
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
+from bag_helpers import hand_video_bag
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_handshadow.convert.__main__ import collect_bags, main
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.pipeline import convert_recordings
-from lerobot_handshadow.convert.recording.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, ActionUnits, action_limits, joints_to_action
-from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -155,27 +153,9 @@ def test_lerobot_train_act_runs_on_a_converted_dataset(converted_dataset, tmp_pa
     assert (out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").stat().st_size > 1e6
 
 
-def _video_bag(video: Path, bag: Path, n_frames: int) -> None:
-    """The real hand video (resized to 640×360) as an SDK bag, with a constructed depth image: a
-    surface 0.45 m in front of the camera (where a hand under a head-mounted camera would be)."""
-    intr = Intrinsics(640, 360, 460.0, 460.0, 319.5, 179.5)
-    depth = np.full((intr.height, intr.width), 450, dtype=np.uint16)
-    capture = cv2.VideoCapture(str(video))
-    with RealSenseBagWriter(bag, intr, intr, RigidTransform.identity(), 0.001) as writer:
-        for k in range(n_frames):
-            ok, bgr = capture.read()
-            assert ok, f"could not read frame {k} of {video}"
-            rgb = cv2.cvtColor(
-                cv2.resize(bgr, (intr.width, intr.height), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB
-            )
-            writer.add_depth(k / 30.0, depth)
-            writer.add_color(k / 30.0, rgb)
-    capture.release()
-
-
 def test_real_hand_video_through_mediapipe(hand_video: Path, hand_model_path: Path, tmp_path: Path) -> None:
     bag = tmp_path / "hand_video.bag"
-    _video_bag(hand_video, bag, n_frames=90)
+    hand_video_bag(hand_video, bag, n_frames=90)
     root = tmp_path / "dataset"
     config = ConvertConfig()
     config.detector.model_path = str(hand_model_path)

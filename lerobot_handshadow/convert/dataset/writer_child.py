@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm import tqdm
 
+from lerobot_handshadow.console import configure_logging
 from lerobot_handshadow.convert.dataset.dataset_writer import (
     ROBOT_TYPE,
     SimView,
@@ -41,8 +42,6 @@ if TYPE_CHECKING:
     from lerobot_handshadow.convert.dataset.video_encoder import VideoEncoder
 
 logger = logging.getLogger(__name__)
-
-LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
 @dataclass
@@ -63,7 +62,7 @@ def child_main(conn: Connection, progress: bool, log_level: int) -> None:
     ends the process, which has written nothing.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it then closes us
-    logging.basicConfig(level=log_level, format=LOG_FORMAT, datefmt="%H:%M:%S")
+    configure_logging(log_level)
     # tqdm's default lock is a multiprocessing semaphore, which the exit below would leave to the
     # resource tracker (a "leaked semaphore" warning); the bars of this process need a thread lock.
     tqdm.set_lock(threading.RLock())

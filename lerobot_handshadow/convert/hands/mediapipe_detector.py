@@ -23,6 +23,7 @@ score; ``z_rel`` is MediaPipe's relative depth (wrist-relative, about the image-
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_handshadow.console import native_stderr_to_logging
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.hand_model import ensure_hand_model
 from lerobot_handshadow.types import NUM_LANDMARKS, HandDetection
@@ -89,10 +91,23 @@ def _or_nan(value: float | None) -> float:
 
 
 class MediaPipeHandDetector(HandDetector):
-    """Detects and tracks hands with MediaPipe Tasks in VIDEO mode (timestamps in ms)."""
+    """Detects and tracks hands with MediaPipe Tasks in VIDEO mode (timestamps in ms).
+
+    From creation to :meth:`close`, what MediaPipe's native code writes to stderr is logged as the
+    ``mediapipe`` logger's records (:func:`~lerobot_handshadow.console.native_stderr_to_logging`).
+    """
 
     def __init__(self, config: MediaPipeDetectorConfig | None = None) -> None:
         self.config = config or MediaPipeDetectorConfig()
+        self._quiet = contextlib.ExitStack()
+        self._quiet.enter_context(native_stderr_to_logging("mediapipe"))
+        try:
+            self._load()
+        except BaseException:
+            self._quiet.close()
+            raise
+
+    def _load(self) -> None:
         own_model = bool(self.config.model_path)
         # The cached bundle is not loaded twice: loading it here is its check.
         model_path = Path(self.config.model_path) if own_model else ensure_hand_model(check_cached=False)
@@ -154,4 +169,7 @@ class MediaPipeHandDetector(HandDetector):
                              z_rel=rows[:, 2])
 
     def close(self) -> None:
-        self._landmarker.close()
+        try:
+            self._landmarker.close()
+        finally:
+            self._quiet.close()
