@@ -37,7 +37,7 @@ from lerobot_handshadow.convert.observe import observe_hand
 from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, open_recording
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
-from lerobot_handshadow.robot.so101 import BUILTIN_URDF
+from lerobot_handshadow.robot.so101 import BUILTIN_URDF, ActionUnits
 
 __all__ = ["ConversionError", "ConversionResult", "convert_recordings", "retarget_recording"]
 
@@ -135,7 +135,9 @@ def _write_metadata(
     meta.mkdir(parents=True, exist_ok=True)
     for index, trajectory in enumerate(trajectories):
         trajectory.save(meta / f"episode_{index:06d}.npz")
-        quality.plot_episode(trajectory, fps, meta / f"episode_{index:06d}.png")
+        quality.plot_episode(
+            trajectory, fps, meta / f"episode_{index:06d}.png", ActionUnits(config.output.units)
+        )
     quality.save_reports(reports, meta / "quality.json")
     camera = CameraModel(recordings[0].color_intrinsics, camera_to_base(config.camera))
     save_camera_model(meta / "camera.json", camera)

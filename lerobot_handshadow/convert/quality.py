@@ -10,7 +10,7 @@ import numpy as np
 
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain
-from lerobot_handshadow.robot.so101 import MOTORS, JointLimits
+from lerobot_handshadow.robot.so101 import MOTORS, ActionUnits, JointLimits, joints_to_action
 
 SATURATION_MARGIN_RAD = 0.05
 """A joint counts as saturated within this distance of a limit (the paper's definition)."""
@@ -142,15 +142,19 @@ def save_reports(reports: list[EpisodeQuality], path: Path) -> None:
     path.write_text(json.dumps([r.to_json() for r in reports], indent=2))
 
 
-def plot_episode(traj: Trajectory, fps: float, path: Path) -> None:
-    """PNG: each joint's per-frame IK solution vs the written action, invalid frames shaded."""
+def plot_episode(
+    traj: Trajectory, fps: float, path: Path, units: ActionUnits = ActionUnits.DEGREES
+) -> None:
+    """PNG: each joint's per-frame IK solution vs the written action, in the action's ``units``
+    (gripper 0–100), invalid frames shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    q6_raw = np.rad2deg(np.concatenate([traj.q_ik_rad, traj.gripper_raw_rad[:, None]], axis=1))
-    q6 = np.rad2deg(np.concatenate([traj.q_rad, traj.gripper_rad[:, None]], axis=1))
+    q6_raw = joints_to_action(traj.q_ik_rad, traj.gripper_raw_rad, units)
+    q6 = joints_to_action(traj.q_rad, traj.gripper_rad, units)
+    arm_unit = "deg" if units == ActionUnits.DEGREES else "-100..100"
     t = traj.t_s
     fig, axes = plt.subplots(len(MOTORS), 1, figsize=(9, 11), sharex=True)
     for k, (ax, name) in enumerate(zip(axes, MOTORS, strict=True)):
@@ -165,7 +169,7 @@ def plot_episode(traj: Trajectory, fps: float, path: Path) -> None:
         )
         ax.plot(t, q6_raw[:, k], ".", ms=2, color="tab:orange", label="IK per frame")
         ax.plot(np.where(traj.keep, t, np.nan), q6[:, k], color="tab:blue", lw=1.2, label="action")
-        ax.set_ylabel(f"{name}\n(deg)")
+        ax.set_ylabel(f"{name}\n({arm_unit if k < len(MOTORS) - 1 else '0-100'})")
     axes[0].legend(loc="upper right", fontsize=7, ncol=3)
     axes[-1].set_xlabel(f"time (s), {fps:g} fps")
     fig.subplots_adjust(**PLOT_MARGINS)
