@@ -9,6 +9,7 @@ the episode's rows to LeRobot and hands it the finished videos.
 from __future__ import annotations
 
 import contextlib
+import inspect
 import logging
 import os
 import signal
@@ -256,6 +257,7 @@ class _DatasetWriter:
             rgb_encoder=RGBEncoderConfig(**output.encoder_options()),
             streaming_encoding=True,  # save_episode takes finished videos (EncodedEpisode)
             encoder_threads=output.encoder_threads,
+            **never_drop_frames(LeRobotDataset.create),
         )
         logger.debug("dataset created in %.2f s", time.perf_counter() - started)
 
@@ -294,6 +296,15 @@ class _DatasetWriter:
                 self.dataset.clear_episode_buffer()
         finally:
             self.dataset.finalize()
+
+
+def never_drop_frames(create: Callable[..., Any]) -> dict[str, bool]:
+    """``LeRobotDataset.create``'s option that keeps a full streaming encoder from dropping frames
+    (LeRobot >= 0.7, ``encoder_drop_on_full``, True by default for live capture); empty for a LeRobot
+    without it, which never drops. We write offline: every frame must be in the video."""
+    if "encoder_drop_on_full" in inspect.signature(create).parameters:
+        return {"encoder_drop_on_full": False}
+    return {}
 
 
 @contextlib.contextmanager

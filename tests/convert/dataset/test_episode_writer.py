@@ -23,7 +23,11 @@ from lerobot_handshadow.convert.dataset.video_encoder import (
     VideoEncoder,
     rgb_encoding,
 )
-from lerobot_handshadow.convert.dataset.writer_child import without_image_embedding
+from lerobot_handshadow.convert.dataset.writer_child import (
+    _DatasetWriter,
+    never_drop_frames,
+    without_image_embedding,
+)
 from lerobot_handshadow.convert.dataset.writer_process import take_warm, warm_writer
 
 
@@ -140,3 +144,23 @@ def test_a_writer_given_the_warm_process_writes_the_dataset(tmp_path: Path) -> N
     info = json.loads((tmp_path / "ds" / "meta" / "info.json").read_text())
     assert info["robot_type"] == ROBOT_TYPE and info["fps"] == 30
     assert info["features"]["observation.images.egocentric"]["shape"] == [48, 64, 3]
+
+
+def test_the_writers_dataset_never_drops_frames(tmp_path: Path) -> None:
+    """LeRobot 0.7's streaming encoder drops frames when its queue is full unless told not to;
+    LeRobot 0.6 has no such option (and never drops)."""
+    import inspect
+
+    spec = DatasetSpec("t/nodrop", tmp_path / "ds", tmp_path, 30, 48, 64, OutputConfig(), "t")
+    writer = _DatasetWriter(spec)
+    writer.create()
+    try:
+        encoder = writer.dataset.writer._streaming_encoder
+        if "encoder_drop_on_full" in inspect.signature(LeRobotDataset.create).parameters:
+            assert never_drop_frames(LeRobotDataset.create) == {"encoder_drop_on_full": False}
+            assert encoder.drop_on_full is False
+        else:
+            assert never_drop_frames(LeRobotDataset.create) == {}
+            assert not hasattr(encoder, "drop_on_full")
+    finally:
+        writer.finalize(failed=False)
