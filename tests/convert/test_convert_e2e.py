@@ -123,7 +123,19 @@ def test_features_match_a_dataset_lerobot_record_writes(converted_dataset, tmp_p
     np.testing.assert_allclose(recorded[: len(action)], action[: len(recorded)], atol=1e-3)
 
 
+def no_tracking_flag() -> str:
+    """``lerobot-train``'s flag that turns run tracking off: Trackio since LeRobot 0.7 (on by default,
+    uploading to a Hugging Face Space), wandb before."""
+    import dataclasses
+
+    from lerobot.configs.train import TrainPipelineConfig
+
+    fields = {field.name for field in dataclasses.fields(TrainPipelineConfig)}
+    return "--trackio.enable=false" if "trackio" in fields else "--wandb.enable=false"
+
+
 def test_lerobot_train_act_runs_on_a_converted_dataset(converted_dataset, tmp_path: Path) -> None:
+    """The README's ACT command, offline (tracking off, policy not pushed, backbone not downloaded)."""
     out = tmp_path / "train"
     cmd = [
         str(Path(sys.executable).with_name("lerobot-train")),
@@ -133,7 +145,7 @@ def test_lerobot_train_act_runs_on_a_converted_dataset(converted_dataset, tmp_pa
         "--policy.device=cpu",
         "--policy.push_to_hub=false",
         "--policy.pretrained_backbone_weights=null",
-        "--wandb.enable=false",
+        no_tracking_flag(),
         "--num_workers=0",
         "--batch_size=2",
         "--steps=2",
@@ -147,7 +159,7 @@ def test_lerobot_train_act_runs_on_a_converted_dataset(converted_dataset, tmp_pa
         text=True,
         timeout=900,
         stdin=subprocess.DEVNULL,
-        env={**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"},
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").stat().st_size > 1e6

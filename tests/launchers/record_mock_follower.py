@@ -1,7 +1,8 @@
 """Run ``lerobot-record`` exactly as typed, with the ``so101_follower``'s servo bus replaced by a fake.
 
-As LeRobot's own tests do, ``lerobot.robots.so_follower.so_follower.FeetechMotorsBus`` is patched
-with an in-memory bus and ``SOFollower.configure`` with a no-op; everything else (plugin discovery,
+As LeRobot's own tests do, the bus class ``SOFollower`` builds is patched where ``so_follower`` looks
+it up (:func:`bus_class_name`: ``SerialMotorsBus`` since LeRobot 0.7, ``FeetechMotorsBus`` in 0.6) with an
+in-memory bus and ``SOFollower.configure`` with a no-op; everything else (plugin discovery,
 argument parsing, the record loop, the dataset writer) is the real LeRobot. The fake bus is an
 ideal servo: its present position becomes each goal written. Every ``sync_write`` / ``write`` is
 appended as one JSON line to ``$HANDSHADOW_BUS_LOG``; the present position at connect is
@@ -21,9 +22,20 @@ import sys
 from collections.abc import Iterator
 from unittest.mock import patch
 
+SO_FOLLOWER_MODULE = "lerobot.robots.so_follower.so_follower"
+
+
+def bus_class_name() -> str:
+    """The servo bus class ``SOFollower`` builds in the installed LeRobot: the generic
+    ``SerialMotorsBus`` (LeRobot >= 0.7) or ``FeetechMotorsBus`` (0.6)."""
+    import importlib
+
+    module = importlib.import_module(SO_FOLLOWER_MODULE)
+    return "SerialMotorsBus" if hasattr(module, "SerialMotorsBus") else "FeetechMotorsBus"
+
 
 class FakeFeetechBus:
-    """The subset of ``FeetechMotorsBus`` that ``SOFollower`` uses, logging every write."""
+    """The subset of the servo bus that ``SOFollower`` uses, logging every write."""
 
     def __init__(self, port: str, motors: dict, calibration: dict | None = None, **_: object) -> None:
         self.port, self.motors, self.calibration = port, motors, calibration
@@ -71,7 +83,7 @@ def main() -> None:
     use_profile = "--servo-profile" in args
     args = [a for a in args if a != "--servo-profile"]
     with (
-        patch("lerobot.robots.so_follower.so_follower.FeetechMotorsBus", FakeFeetechBus),
+        patch(f"{SO_FOLLOWER_MODULE}.{bus_class_name()}", FakeFeetechBus),
         patch.object(SOFollower, "configure", lambda self: None),
     ):
         if use_profile:
