@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import tempfile
 from pathlib import Path
 
 from lerobot_handshadow.console import configure_logging
 from lerobot_handshadow.convert.dataset.fast_exit import exit_now
+from lerobot_handshadow.convert.dataset.output_config import VIDEO_CODECS
 from lerobot_handshadow.convert.dataset.writer_process import warm_writer
 
 logger = logging.getLogger("lerobot_handshadow.convert")
@@ -23,10 +25,16 @@ examples:
   # the built-in sample (a rendered hand doing a pick-and-place), no recording needed
   python -m lerobot_handshadow.convert --sample --repo-id local/handshadow_sample --root outputs/sample
 
+  # camera named and encoded like a follower's lerobot-record datasets, to merge with them
+  python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/pick_cube --camera-key front \
+      --vcodec libsvtav1
+
 The dataset gets `action` and `observation.state` in the so101_follower's units (arm in degrees,
-gripper 0-100), the colour video as observation.images.egocentric, and meta/handshadow/ with a
-quality report (quality.json, one PNG per episode), the per-frame trajectories and the config used.
-observation.state is the previous action: the position a follower replaying the actions stands at.
+gripper 0-100), the colour video as observation.images.egocentric (or --camera-key), and
+meta/handshadow/ with a quality report (quality.json, one PNG per episode), the per-frame
+trajectories and the config used. observation.state is the previous action: the position a follower
+replaying the actions stands at. LeRobot's dataset tools (lerobot-edit-dataset, aggregate_datasets)
+leave meta/handshadow/ behind: python -m lerobot_handshadow.convert.reattach puts it back.
 """
 
 
@@ -79,6 +87,20 @@ def build_parser() -> argparse.ArgumentParser:
     opts.add_argument("--task", default=None, help="task text stored with every frame")
     opts.add_argument(
         "--fps", type=int, default=None, help="output frame rate (default: the colour stream's)"
+    )
+    opts.add_argument(
+        "--camera-key",
+        default=None,
+        metavar="NAME",
+        help="store the colour video as observation.images.NAME (default: egocentric); use your "
+        "follower's camera name (e.g. front) to merge with lerobot-record datasets",
+    )
+    opts.add_argument(
+        "--vcodec",
+        choices=VIDEO_CODECS,
+        default=None,
+        help="video codec (default h264); another codec than the config's gets LeRobot's own quality and "
+        "speed settings. LeRobot merges only datasets of one codec: lerobot-record writes libsvtav1",
     )
     opts.add_argument(
         "--depth-video", action="store_true", help="also store the aligned depth as a LeRobot depth video"
@@ -137,6 +159,10 @@ def _convert(args: argparse.Namespace) -> int:
             config.fps = args.fps
         if args.depth_video:
             config.output.depth_video = True
+        if args.camera_key:
+            config.output = dataclasses.replace(config.output, camera_key=args.camera_key)  # validates
+        if args.vcodec and args.vcodec != config.output.vcodec:
+            config.output = dataclasses.replace(config.output, vcodec=args.vcodec, preset=None, crf=None)
         root = args.root or default_root(args.repo_id)
         with tempfile.TemporaryDirectory(prefix="handshadow-sample-") as tmp:
             if args.sample:
@@ -144,9 +170,15 @@ def _convert(args: argparse.Namespace) -> int:
 
                 bags = [Path(tmp) / "handshadow_sample.bag"]
                 logger.info("writing the built-in sample recording to %s", bags[0])
-                write_sample_recording(bags[0], SampleConfig())
+                sample = SampleConfig()
+                write_sample_recording(bags[0], sample)
+                names = [  # the temporary file is gone afterwards: say how to make it again
+                    f"built-in sample (python -m lerobot_handshadow.convert.sample handshadow_sample.bag "
+                    f"--duration-s {sample.duration_s:g})"
+                ]
             else:
                 bags = collect_bags(args.bag)
+                names = None
                 if args.landmarks and len(bags) != 1:
                     raise ValueError(
                         f"--landmarks {args.landmarks} is for one recording, got {len(bags)} bags"
@@ -165,6 +197,7 @@ def _convert(args: argparse.Namespace) -> int:
                 push_to_hub=args.push_to_hub,
                 progress=not args.no_progress,
                 detector=detector,
+                recording_names=names,
             )
     except KeyboardInterrupt:
         logger.error("interrupted: nothing was written")

@@ -9,6 +9,7 @@ saves the episode with them while pass 1 of the next recording starts.
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,6 +35,7 @@ from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
+from lerobot_handshadow.convert.reattach import EPISODES_FILE, episode_records
 from lerobot_handshadow.convert.recording.bag_reader import RealSenseRecording, open_recording
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
@@ -125,12 +127,14 @@ def _convert_episode(
 def _write_metadata(
     staging: Path,
     recordings: list[RealSenseRecording],
+    names: list[str],
     trajectories: list[Trajectory],
     reports: list[quality.EpisodeQuality],
     config: ConvertConfig,
     fps: float,
 ) -> None:
-    """Our files beside LeRobot's: per-episode trajectories and plots, quality, camera, config."""
+    """Our files beside LeRobot's: per-episode trajectories and plots, quality, the episode list
+    (:mod:`.reattach`), camera, config, recordings."""
     meta = staging / HANDSHADOW_META
     meta.mkdir(parents=True, exist_ok=True)
     for index, trajectory in enumerate(trajectories):
@@ -139,10 +143,12 @@ def _write_metadata(
             trajectory, fps, meta / f"episode_{index:06d}.png", ActionUnits(config.output.units)
         )
     quality.save_reports(reports, meta / "quality.json")
+    episodes = episode_records(names, [t.action[t.keep] for t in trajectories])
+    (meta / EPISODES_FILE).write_text(json.dumps(episodes, indent=2))
     camera = CameraModel(recordings[0].color_intrinsics, camera_to_base(config.camera))
     save_camera_model(meta / "camera.json", camera)
     (meta / "config.yaml").write_text(dump_config(config))
-    (meta / "recordings.txt").write_text("\n".join(str(r.path.resolve()) for r in recordings) + "\n")
+    (meta / "recordings.txt").write_text("".join(f"{name}\n" for name in names))
 
 
 def convert_recordings(
@@ -154,14 +160,19 @@ def convert_recordings(
     push_to_hub: bool = False,
     detector: HandDetector | None = None,
     progress: bool = True,
+    recording_names: list[str] | None = None,
 ) -> ConversionResult:
     """Convert ``bags`` (one episode each) into a LeRobotDataset at ``root``.
 
     Nothing is left at ``root`` unless every recording converts; an existing dataset there is
-    replaced only with ``overwrite`` and only once the new one is complete.
+    replaced only with ``overwrite`` and only once the new one is complete. ``recording_names`` is
+    how ``meta/handshadow/`` names each recording (default: its absolute path).
     """
     if not bags:
         raise ValueError("no recordings given")
+    names = recording_names or [str(path.resolve()) for path in bags]
+    if len(names) != len(bags):
+        raise ValueError(f"recording_names has {len(names)} names for {len(bags)} recordings")
     check_root(root, overwrite)  # fail before any work
     recordings = [open_recording(path) for path in bags]  # validates every bag before any work
     try:
@@ -191,7 +202,8 @@ def convert_recordings(
                     for t, r in zip(trajectories, recordings, strict=True)
                 ]
                 writer.wait_created()
-                _write_metadata(staging, recordings, trajectories, reports, config, fps)  # while it encodes
+                # while it encodes
+                _write_metadata(staging, recordings, names, trajectories, reports, config, fps)
             except BaseException:
                 writer.close(failed=True)
                 raise

@@ -139,7 +139,9 @@ def format_table(reports: list[EpisodeQuality]) -> str:
 
 
 def save_reports(reports: list[EpisodeQuality], path: Path) -> None:
-    path.write_text(json.dumps([r.to_json() for r in reports], indent=2))
+    """``quality.json``: one entry per episode, in episode order, with its ``episode_index``."""
+    entries = [{"episode_index": k, **r.to_json()} for k, r in enumerate(reports)]
+    path.write_text(json.dumps(entries, indent=2))
 
 
 def plot_episode(

@@ -11,6 +11,8 @@ appended as one JSON line to ``$HANDSHADOW_BUS_LOG``; the present position at co
     python tests/launchers/record_mock_follower.py [--servo-profile] <lerobot-record flags>
 
 ``--servo-profile`` runs ``python -m lerobot_handshadow.robot.servo_profile record`` instead.
+``--robot.cameras="{front: {type: handshadow_fake, width: 640, height: 480, fps: 15}}"`` gives the
+follower a camera that is not there (:class:`FakeCamera`, a moving test image).
 """
 
 from __future__ import annotations
@@ -20,7 +22,12 @@ import json
 import os
 import sys
 from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
 from unittest.mock import patch
+
+import numpy as np
+from lerobot.cameras import Camera, CameraConfig
 
 SO_FOLLOWER_MODULE = "lerobot.robots.so_follower.so_follower"
 
@@ -74,6 +81,48 @@ class FakeFeetechBus:
         self._record(op="torque", enabled=False)
         yield
         self._record(op="torque", enabled=True)
+
+
+@CameraConfig.register_subclass("handshadow_fake")
+@dataclass
+class FakeCameraConfig(CameraConfig):
+    """A camera that is not there (LeRobot finds :class:`FakeCamera` beside this config)."""
+
+
+class FakeCamera(Camera):
+    """``width`` × ``height`` RGB frames: a gradient that shifts by one pixel per frame read."""
+
+    def __init__(self, config: FakeCameraConfig) -> None:
+        super().__init__(config)
+        self._connected = False
+        self._frames = 0
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    @staticmethod
+    def find_cameras() -> list[dict[str, Any]]:
+        return []
+
+    def connect(self, warmup: bool = True) -> None:
+        self._connected = True
+
+    def read(self) -> np.ndarray:
+        self._frames += 1
+        u = (np.arange(self.width) + self._frames) % 256
+        image = np.empty((self.height, self.width, 3), np.uint8)
+        image[..., 0], image[..., 1], image[..., 2] = u[None, :], np.arange(self.height)[:, None] % 256, 128
+        return image
+
+    def async_read(self, timeout_ms: float = 200) -> np.ndarray:
+        return self.read()
+
+    def read_latest(self, max_age_ms: int = 500) -> np.ndarray:
+        return self.read()
+
+    def disconnect(self) -> None:
+        self._connected = False
 
 
 def main() -> None:

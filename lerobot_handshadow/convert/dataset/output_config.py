@@ -17,7 +17,9 @@ class OutputConfig:
     """What the LeRobotDataset contains besides ``action`` / ``observation.state``."""
 
     camera_key: str = "egocentric"
-    """Colour frames are stored as ``observation.images.<camera_key>``."""
+    """Colour frames are stored as ``observation.images.<camera_key>``. To merge with datasets that
+    ``lerobot-record`` wrote, use the follower's camera name (e.g. ``front``): LeRobot merges only
+    datasets with the same features (names, shapes), fps and ``robot_type``."""
     depth_video: bool = False
     """Also store the aligned depth as ``observation.images.<camera_key>_depth`` (LeRobot depth video)."""
     units: Literal["degrees", "range_m100_100"] = ActionUnits.DEGREES.value
@@ -58,6 +60,11 @@ class OutputConfig:
     encoder."""
 
     def __post_init__(self) -> None:
+        if not self.camera_key or not all(c.isalnum() or c in "_-" for c in self.camera_key):
+            raise ValueError(
+                f"output.camera_key {self.camera_key!r} is not a camera name: use letters, digits, '_' "
+                "or '-' (e.g. front, like lerobot-record's --robot.cameras keys)"
+            )
         if self.vcodec not in VIDEO_CODECS:
             raise ValueError(
                 f"output.vcodec {self.vcodec!r} is not supported: use one of {', '.join(VIDEO_CODECS)}"
