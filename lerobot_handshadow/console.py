@@ -125,10 +125,15 @@ class _Capture:
 
 
 def _stream_handlers() -> list[logging.StreamHandler[Any]]:
+    """Every logger's handlers that hold a stream (not those, like ``logging.lastResort``'s kind, whose
+    ``stream`` property is always the current ``sys.stderr``)."""
     loggers = [logging.getLogger(), *(
         logger for logger in logging.Logger.manager.loggerDict.values() if isinstance(logger, logging.Logger)
     )]
-    return [h for logger in loggers for h in logger.handlers if isinstance(h, logging.StreamHandler)]
+    return [
+        h for logger in loggers for h in logger.handlers
+        if isinstance(h, logging.StreamHandler) and not isinstance(getattr(type(h), "stream", None), property)
+    ]
 
 
 _lock = threading.Lock()

@@ -42,3 +42,6 @@ def test_bad_config_is_a_clear_error(tmp_path: Path) -> None:
     bad.write_text("output: {vcodec: mjpeg}\n")
     with pytest.raises(ValueError, match=r"bad\.yaml: output\.vcodec 'mjpeg' is not supported: use one"):
         load_config(bad)
+    bad.write_text("output: {camera_key: images.front}\n")
+    with pytest.raises(ValueError, match=r"output\.camera_key 'images\.front' is not a camera name"):
+        load_config(bad)

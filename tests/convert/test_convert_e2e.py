@@ -388,3 +388,22 @@ def test_depth_video_and_simulated_view(converted_dataset, tmp_path: Path) -> No
     assert depth_m[v, u] == pytest.approx(truth.p_cam_m[kept[row], 0, 2], abs=0.01)
     sim_first, sim_mid = dataset[0][sim_key].numpy(), frame[sim_key].numpy()
     assert sim_first.std() > 0.01 and np.abs(sim_first - sim_mid).mean() > 0.002  # the arm moved
+
+
+def test_the_sample_is_named_by_how_to_make_it_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--sample`` converts a temporary recording, deleted afterwards: ``meta/handshadow/`` names the
+    command that writes it again instead (a 1 s sample here, to keep the test short)."""
+    from functools import partial
+
+    from lerobot_handshadow.convert.sample import builtin
+
+    monkeypatch.setattr(builtin, "SampleConfig", partial(builtin.SampleConfig, duration_s=1.0))
+    root = tmp_path / "sample"
+    assert main(["--sample", "--repo-id", "t/sample", "--root", str(root), "--no-progress"]) == 0
+    meta = root / "meta" / "handshadow"
+    (line,) = (meta / "recordings.txt").read_text().splitlines()
+    command = "python -m lerobot_handshadow.convert.sample handshadow_sample.bag --duration-s 1"
+    assert line == f"built-in sample ({command})"
+    (record,) = json.loads((meta / "episodes.json").read_text())
+    assert record["recording"] == line
+    assert record["frames"] == LeRobotDataset("t/sample", root=root).meta.total_frames
