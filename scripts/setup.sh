@@ -27,8 +27,8 @@ if command -v dpkg-query >/dev/null; then
   mapfile -t missing < <(missing_system_packages)
   if (( ${#missing[@]} )) && [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null; then
     echo "setup: installing ${missing[*]} (Debian packages)"
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
+    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null; } \
+      || echo "setup: apt-get could not install ${missing[*]}; LeRobot's video decoding needs them" >&2
   elif (( ${#missing[@]} )); then
     echo "setup: LeRobot's video decoding needs FFmpeg's libraries: run 'sudo apt-get install ${missing[*]}'" >&2
   fi
