@@ -17,6 +17,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from lerobot_handshadow.console import configure_logging, native_stderr_to_logging
+
 logger = logging.getLogger(__name__)
 
 OFFICIAL_URL = (
@@ -47,7 +49,7 @@ def check_bundle(path: Path) -> None:
     from mediapipe.tasks.python.vision import HandLandmarker, HandLandmarkerOptions
 
     options = HandLandmarkerOptions(base_options=BaseOptions(model_asset_path=str(path)), num_hands=1)
-    with HandLandmarker.create_from_options(options):
+    with native_stderr_to_logging("mediapipe"), HandLandmarker.create_from_options(options):
         pass
 
 
@@ -113,7 +115,7 @@ def main() -> None:
     parser.add_argument("--offline", action="store_true", help="skip the official download, build it locally")
     parser.add_argument("--check", action="store_true", help="only check that the cached bundle loads")
     args = parser.parse_args()
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    configure_logging(logging.INFO)
     if args.check:
         check_bundle(args.path or default_model_path())
         return
