@@ -8,9 +8,10 @@ ideal servo: its present position becomes each goal written. Every ``sync_write`
 appended as one JSON line to ``$HANDSHADOW_BUS_LOG``; the present position at connect is
 ``$HANDSHADOW_BUS_START`` (JSON list of the 6 motor values in action units).
 
-    python tests/launchers/record_mock_follower.py [--servo-profile] <lerobot-record flags>
+    python tests/launchers/record_mock_follower.py [--servo-profile | --replay] <lerobot-record flags>
 
-``--servo-profile`` runs ``python -m lerobot_handshadow.robot.servo_profile record`` instead.
+``--servo-profile`` runs ``python -m lerobot_handshadow.robot.servo_profile record`` instead, and
+``--replay`` runs ``lerobot-replay`` (its flags then).
 ``--robot.cameras="{front: {type: handshadow_fake, width: 640, height: 480, fps: 15}}"`` gives the
 follower a camera that is not there (:class:`FakeCamera`, a moving test image).
 """
@@ -129,8 +130,8 @@ def main() -> None:
     from lerobot.robots.so_follower.so_follower import SOFollower
 
     args = sys.argv[1:]
-    use_profile = "--servo-profile" in args
-    args = [a for a in args if a != "--servo-profile"]
+    use_profile, replay = "--servo-profile" in args, "--replay" in args
+    args = [a for a in args if a not in ("--servo-profile", "--replay")]
     with (
         patch(f"{SO_FOLLOWER_MODULE}.{bus_class_name()}", FakeFeetechBus),
         patch.object(SOFollower, "configure", lambda self: None),
@@ -139,6 +140,11 @@ def main() -> None:
             from lerobot_handshadow.robot.servo_profile import main as servo_profile_main
 
             servo_profile_main(["record", *args])
+        elif replay:
+            from lerobot.scripts.lerobot_replay import main as replay_main
+
+            sys.argv = ["lerobot-replay", *args]
+            replay_main()
         else:
             from lerobot.scripts.lerobot_record import main as record_main
 

@@ -241,6 +241,27 @@ def test_record_in_simulation_tracks_the_converted_actions(
     assert worst.max() < 1.5
 
 
+def test_lerobot_replay_sends_the_converted_actions(source: tuple[Path, np.ndarray], tmp_path: Path) -> None:
+    """The README's ``lerobot-replay`` command (``--play_sounds=false``: no speech engine needed) on
+    the mocked follower: the goals written are the converted episode's actions, in order."""
+    source_root, source_actions = source
+    log = tmp_path / "bus.jsonl"
+    env = {key: value for key, value in os.environ.items() if key not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(PYTHONPATH=str(REPO), HF_HUB_OFFLINE="1", HF_DATASETS_OFFLINE="1",
+               HF_LEROBOT_CALIBRATION=str(tmp_path / "calibration"), HANDSHADOW_BUS_LOG=str(log),
+               HANDSHADOW_BUS_START=json.dumps(source_actions[0].tolist()))
+    cmd = [sys.executable, str(LAUNCHER), "--replay", "--robot.type=so101_follower",
+           "--robot.port=/dev/null", "--robot.id=replay_arm", "--robot.cameras={}",
+           "--dataset.repo_id=local/handshadow_gt", f"--dataset.root={source_root}", "--dataset.episode=0",
+           f"--dataset.fps={FPS}", "--play_sounds=false"]
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, stdin=subprocess.DEVNULL, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    entries = _bus_log(log)
+    goals = np.array([[e["values"][m] for m in MOTORS] for e in entries if e.get("data") == "Goal_Position"])
+    np.testing.assert_allclose(goals, source_actions, atol=1e-4)
+
+
 def test_servo_profile_needs_a_connected_follower(tmp_path: Path) -> None:
     follower = SO101Follower(SO101FollowerConfig(port="/dev/null", calibration_dir=tmp_path))
     with pytest.raises(ConnectionError, match=r"call robot\.connect\(\) before"):
