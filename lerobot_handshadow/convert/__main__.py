@@ -10,7 +10,6 @@ from pathlib import Path
 
 from lerobot_handshadow.console import configure_logging
 from lerobot_handshadow.convert.dataset.fast_exit import exit_now
-from lerobot_handshadow.convert.dataset.output_config import VIDEO_CODECS
 from lerobot_handshadow.convert.dataset.writer_process import warm_writer
 
 logger = logging.getLogger("lerobot_handshadow.convert")
@@ -97,10 +96,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     opts.add_argument(
         "--vcodec",
-        choices=VIDEO_CODECS,
         default=None,
-        help="video codec (default h264); another codec than the config's gets LeRobot's own quality and "
-        "speed settings. LeRobot merges only datasets of one codec: lerobot-record writes libsvtav1",
+        metavar="CODEC",
+        help="video codec: h264 (default), hevc or libsvtav1; another codec than the config's gets "
+        "LeRobot's own quality and speed settings. LeRobot merges only datasets of one codec, and "
+        "lerobot-record writes libsvtav1",
     )
     opts.add_argument(
         "--depth-video", action="store_true", help="also store the aligned depth as a LeRobot depth video"
