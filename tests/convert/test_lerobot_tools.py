@@ -1,5 +1,5 @@
 """LeRobot's own readers and tools on a converted dataset: torchcodec decoding (system FFmpeg),
-``StreamingLeRobotDataset`` and ``lerobot-info``."""
+``StreamingLeRobotDataset``, ``lerobot-info`` and ``lerobot-edit-dataset``'s ``info``."""
 
 from __future__ import annotations
 
@@ -53,3 +53,20 @@ def test_streaming_lerobot_dataset_reads_every_frame(converted_dataset) -> None:
     np.testing.assert_allclose(by_index[middle]["action"].numpy(), reference[middle]["action"].numpy())
     assert tuple(by_index[middle][IMAGE].shape) == (3, 480, 640)
     assert np.abs(by_index[middle][IMAGE].numpy() - reference[middle][IMAGE].numpy()).mean() < 2 / 255
+
+
+def test_lerobot_edit_dataset_info_describes_the_dataset(converted_dataset) -> None:
+    """``lerobot-edit-dataset --operation.type=info`` loads the dataset with LeRobot's default decoder:
+    exit 0, our counts, and no torchcodec traceback (about 105 lines of it without FFmpeg)."""
+    proc = subprocess.run(
+        [str(Path(sys.executable).with_name("lerobot-edit-dataset")),
+         f"--repo_id={converted_dataset.repo_id}", f"--root={converted_dataset.root}",
+         "--operation.type=info", "--operation.show_features=true"],
+        capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL,
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    frames = int(converted_dataset.trajectory.keep.sum())
+    assert "Total episode: 1" in proc.stdout
+    assert f"Total frame(Actual Count): {frames}({frames})" in proc.stdout
+    assert f'"{IMAGE}"' in proc.stdout and "Traceback" not in proc.stderr, proc.stderr[-3000:]
