@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import tempfile
 from pathlib import Path
 from typing import Any
 
+from lerobot_handshadow.console import configure_logging
 from lerobot_handshadow.convert.dataset.dataset_root import validate_repo_id
 from lerobot_handshadow.convert.dataset.fast_exit import exit_now
 from lerobot_handshadow.convert.dataset.writer_process import warm_writer
@@ -33,10 +35,16 @@ examples:
   # the built-in sample (a rendered hand doing a pick-and-place), no recording needed
   python -m lerobot_handshadow.convert --sample --repo-id local/handshadow_sample --root outputs/sample
 
+  # camera named and encoded like a follower's lerobot-record datasets, to merge with them
+  python -m lerobot_handshadow.convert --bag recordings/ --repo-id user/pick_cube --camera-key front \
+      --vcodec libsvtav1
+
 The dataset gets `action` and `observation.state` in the so101_follower's units (arm in degrees,
-gripper 0-100), the colour video as observation.images.egocentric, and meta/handshadow/ with a
-quality report (quality.json, one PNG per episode), the per-frame trajectories and the config used.
-observation.state is the previous action: the position a follower replaying the actions stands at.
+gripper 0-100), the colour video as observation.images.egocentric (or --camera-key), and
+meta/handshadow/ with a quality report (quality.json, one PNG per episode), the per-frame
+trajectories and the config used. observation.state is the previous action: the position a follower
+replaying the actions stands at. LeRobot's dataset tools (lerobot-edit-dataset, aggregate_datasets)
+leave meta/handshadow/ behind: python -m lerobot_handshadow.convert.reattach puts it back.
 """
 
 
@@ -96,6 +104,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="output frame rate, at most the colour stream's (default: the colour stream's)",
     )
     opts.add_argument(
+        "--camera-key",
+        default=None,
+        metavar="NAME",
+        help="store the colour video as observation.images.NAME (default: egocentric); use your "
+        "follower's camera name (e.g. front) to merge with lerobot-record datasets",
+    )
+    opts.add_argument(
+        "--vcodec",
+        default=None,
+        metavar="CODEC",
+        help="video codec: h264 (default), hevc or libsvtav1; another codec than the config's gets "
+        "LeRobot's own quality and speed settings. LeRobot merges only datasets of one codec, and "
+        "lerobot-record writes libsvtav1",
+    )
+    opts.add_argument(
         "--depth-video", action="store_true", help="also store the aligned depth as a LeRobot depth video"
     )
     opts.add_argument(
@@ -122,7 +145,10 @@ def build_parser() -> argparse.ArgumentParser:
     many.add_argument("--slurm-time", default="04:00:00", help="time limit per shard task (default 04:00:00)")
     many.add_argument("--slurm-job-name", default="handshadow", help="Slurm job name (default handshadow)")
     opts.add_argument("--no-progress", action="store_true", help="no progress bars")
-    opts.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    opts.add_argument(
+        "-v", "--verbose", action="store_true",
+        help="debug logging, with the log lines of LeRobot, MediaPipe and other libraries",
+    )
     return parser
 
 
@@ -157,11 +183,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-        datefmt="%H:%M:%S",
-    )
+    configure_logging(logging.DEBUG if args.verbose else logging.INFO)
     if bool(args.bag) == args.sample:
         parser.error("give --bag PATH (one or more) or --sample")
     if args.landmarks and (args.sample or len(args.bag) != 1):
@@ -192,6 +214,10 @@ def _convert(args: argparse.Namespace) -> int:
             config.fps = args.fps
         if args.depth_video:
             config.output.depth_video = True
+        if args.camera_key:
+            config.output = dataclasses.replace(config.output, camera_key=args.camera_key)  # validates
+        if args.vcodec and args.vcodec != config.output.vcodec:
+            config.output = dataclasses.replace(config.output, vcodec=args.vcodec, preset=None, crf=None)
         root = args.root or default_root(args.repo_id)
         with tempfile.TemporaryDirectory(prefix="handshadow-sample-") as tmp:
             if args.sample:
@@ -199,9 +225,15 @@ def _convert(args: argparse.Namespace) -> int:
 
                 bags = [Path(tmp) / "handshadow_sample.bag"]
                 logger.info("writing the built-in sample recording to %s", bags[0])
-                write_sample_recording(bags[0], SampleConfig())
+                sample = SampleConfig()
+                write_sample_recording(bags[0], sample)
+                names = [  # the temporary file is gone afterwards: say how to make it again
+                    f"built-in sample (python -m lerobot_handshadow.convert.sample handshadow_sample.bag "
+                    f"--duration-s {sample.duration_s:g})"
+                ]
             else:
                 bags = collect_bags(args.bag)
+                names = None
                 if args.landmarks and len(bags) != 1:
                     raise ValueError(
                         f"--landmarks {args.landmarks} is for one recording, got {len(bags)} bags"
@@ -227,6 +259,7 @@ def _convert(args: argparse.Namespace) -> int:
                     detector=detector,
                     on_error=args.on_error,
                     inputs=[args.landmarks] if args.landmarks else [],
+                    recording_names=names,
                 )
     except KeyboardInterrupt as err:
         logger.error("%s", _interrupted_message(err, root, args.overwrite))

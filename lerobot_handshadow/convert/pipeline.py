@@ -9,6 +9,7 @@ saves the episode with them while pass 1 of the next recording starts.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -38,6 +39,7 @@ from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.observe import observe_hand
+from lerobot_handshadow.convert.reattach import EPISODES_FILE, episode_records
 from lerobot_handshadow.convert.recording.bag_reader import RecordingError
 from lerobot_handshadow.convert.recording.base import Recording
 from lerobot_handshadow.convert.recording.sources import open_recording
@@ -45,7 +47,7 @@ from lerobot_handshadow.convert.recording.timeline import rate_disagrees
 from lerobot_handshadow.convert.retarget.camera_motion import CameraPoseTrack, filter_camera_poses
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
-from lerobot_handshadow.robot.so101 import BUILTIN_URDF
+from lerobot_handshadow.robot.so101 import BUILTIN_URDF, ActionUnits
 from lerobot_handshadow.types import RigidTransform
 
 __all__ = ["ConversionError", "ConversionResult", "convert_recordings", "retarget_recording"]
@@ -152,20 +154,26 @@ def _convert_episode(
 def _write_metadata(
     staging: Path,
     recordings: list[Recording],
+    names: list[str],
     trajectories: list[Trajectory],
     reports: list[quality.EpisodeQuality],
     config: ConvertConfig,
     fps: float,
     skipped: list[quality.SkippedRecording],
 ) -> None:
-    """Our files beside LeRobot's: per-episode trajectories and plots, quality, camera, config."""
+    """Our files beside LeRobot's: per-episode trajectories and plots, quality, the episode list
+    (:mod:`.reattach`), camera, config, recordings."""
     meta = staging / HANDSHADOW_META
     meta.mkdir(parents=True, exist_ok=True)
     for index, trajectory in enumerate(trajectories):
         trajectory.save(meta / f"episode_{index:06d}.npz")
-        quality.plot_episode(trajectory, fps, meta / f"episode_{index:06d}.png")
+        quality.plot_episode(
+            trajectory, fps, meta / f"episode_{index:06d}.png", ActionUnits(config.output.units)
+        )
     quality.save_reports(reports, meta / "quality.json")
     quality.save_skipped(skipped, meta / "skipped.json")
+    episodes = episode_records(names, [t.action[t.keep] for t in trajectories])
+    (meta / EPISODES_FILE).write_text(json.dumps(episodes, indent=2))
     if config.camera.mode == "fixed":
         pose = camera_to_base(config.camera)
     else:  # a moving camera: its mean pose in the first episode (each frame's: the episode npz)
@@ -174,7 +182,7 @@ def _write_metadata(
     camera = CameraModel(recordings[0].color_intrinsics, pose)
     save_camera_model(meta / "camera.json", camera)
     (meta / "config.yaml").write_text(dump_config(config))
-    (meta / "recordings.txt").write_text("\n".join(str(r.path.resolve()) for r in recordings) + "\n")
+    (meta / "recordings.txt").write_text("".join(f"{name}\n" for name in names))
 
 
 def _warn_if_rate_disagrees(recording: Recording, fps: float) -> None:
@@ -209,6 +217,7 @@ def convert_recordings(
     progress: bool = True,
     on_error: OnError = "fail",
     inputs: Sequence[Path] = (),
+    recording_names: list[str] | None = None,
 ) -> ConversionResult:
     """Convert ``bags`` (one episode each) into a LeRobotDataset at ``root``.
 
@@ -217,15 +226,20 @@ def convert_recordings(
     error in the report). An existing dataset there is replaced only with ``overwrite``, only if it
     is a LeRobot dataset holding none of the inputs (``bags`` and the other input files ``inputs``,
     e.g. landmarks), and only once the new one is complete
-    (:mod:`~lerobot_handshadow.convert.dataset.dataset_root`).
+    (:mod:`~lerobot_handshadow.convert.dataset.dataset_root`). ``recording_names`` is how
+    ``meta/handshadow/`` names each recording (default: its absolute path).
     """
     if not bags:
         raise ValueError("no recordings given")
+    names = recording_names or [str(Path(path).resolve()) for path in bags]
+    if len(names) != len(bags):
+        raise ValueError(f"recording_names has {len(names)} names for {len(bags)} recordings")
     validate_repo_id(repo_id)
     inputs = [*bags, *inputs]
     root = check_root(root, overwrite, inputs)  # fail before any work
     skipped: list[quality.SkippedRecording] = []
-    recordings = _open_all(bags, config, on_error, skipped)  # validates every bag before any work
+    name_of = _open_all(bags, names, config, on_error, skipped)  # validates every bag before any work
+    recordings = list(name_of)
     try:
         fps = config.fps or recordings[0].color_fps
         if round(fps) != fps:
@@ -275,7 +289,10 @@ def convert_recordings(
                     for t, r in zip(trajectories, converted, strict=True)
                 ]
                 writer.wait_created()  # then our files go in while it encodes
-                _write_metadata(staging, converted, trajectories, reports, config, fps, skipped)
+                converted_names = [name_of[r] for r in converted]
+                _write_metadata(
+                    staging, converted, converted_names, trajectories, reports, config, fps, skipped
+                )
             except BaseException:
                 if writer is not None:
                     writer.close(failed=True)
@@ -297,14 +314,19 @@ def _frame_rate(recording: Recording) -> float:
 
 
 def _open_all(
-    bags: list[Path], config: ConvertConfig, on_error: OnError, skipped: list[quality.SkippedRecording]
-) -> list[Recording]:
-    """Open (and so validate) every recording; with ``"skip"`` the unreadable ones are reported."""
-    recordings = []
+    bags: list[Path],
+    names: list[str],
+    config: ConvertConfig,
+    on_error: OnError,
+    skipped: list[quality.SkippedRecording],
+) -> dict[Recording, str]:
+    """Open (and so validate) every recording, each with its name in our metadata; with ``"skip"``
+    the unreadable ones are reported."""
+    recordings: dict[Recording, str] = {}
     try:
-        for path in bags:
+        for path, name in zip(bags, names, strict=True):
             try:
-                recordings.append(open_recording(path, config.recording))
+                recordings[open_recording(path, config.recording)] = name
             except RecordingError as err:
                 _skip_or_raise(path, err, on_error, skipped)
     except BaseException:

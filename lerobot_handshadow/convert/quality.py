@@ -11,7 +11,7 @@ import numpy as np
 from lerobot_handshadow.convert.retarget.hand_pose import TARGET_PATHS
 from lerobot_handshadow.convert.retarget.trajectory import FRAME_REASONS, Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain
-from lerobot_handshadow.robot.so101 import MOTORS, JointLimits
+from lerobot_handshadow.robot.so101 import MOTORS, ActionUnits, JointLimits, joints_to_action
 
 SATURATION_MARGIN_RAD = 0.05
 """A joint counts as saturated within this distance of a limit (the paper's definition)."""
@@ -213,7 +213,9 @@ def format_table(reports: list[EpisodeQuality]) -> str:
 
 
 def save_reports(reports: list[EpisodeQuality], path: Path) -> None:
-    path.write_text(json.dumps([r.to_json() for r in reports], indent=2))
+    """``quality.json``: one entry per episode, in episode order, with its ``episode_index``."""
+    entries = [{"episode_index": k, **r.to_json()} for k, r in enumerate(reports)]
+    path.write_text(json.dumps(entries, indent=2))
 
 
 @dataclass(frozen=True)
@@ -238,15 +240,19 @@ def format_skipped(skipped: list[SkippedRecording]) -> str:
     return "\n".join(f"skipped {Path(s.recording).name}: {s.error}" for s in skipped)
 
 
-def plot_episode(traj: Trajectory, fps: float, path: Path) -> None:
-    """PNG: each joint's per-frame IK solution vs the written action, invalid frames shaded."""
+def plot_episode(
+    traj: Trajectory, fps: float, path: Path, units: ActionUnits = ActionUnits.DEGREES
+) -> None:
+    """PNG: each joint's per-frame IK solution vs the written action, in the action's ``units``
+    (gripper 0–100), invalid frames shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    q6_raw = np.rad2deg(np.concatenate([traj.q_ik_rad, traj.gripper_raw_rad[:, None]], axis=1))
-    q6 = np.rad2deg(np.concatenate([traj.q_rad, traj.gripper_rad[:, None]], axis=1))
+    q6_raw = joints_to_action(traj.q_ik_rad, traj.gripper_raw_rad, units)
+    q6 = joints_to_action(traj.q_rad, traj.gripper_rad, units)
+    arm_unit = "deg" if units == ActionUnits.DEGREES else "-100..100"
     t = traj.t_s
     fig, axes = plt.subplots(len(MOTORS) + 1, 1, figsize=(9, 12.5), sharex=True)
     for k, (ax, name) in enumerate(zip(axes, MOTORS, strict=False)):
@@ -261,7 +267,7 @@ def plot_episode(traj: Trajectory, fps: float, path: Path) -> None:
         )
         ax.plot(t, q6_raw[:, k], ".", ms=2, color="tab:orange", label="IK per frame")
         ax.plot(np.where(traj.keep, t, np.nan), q6[:, k], color="tab:blue", lw=1.2, label="action")
-        ax.set_ylabel(f"{name}\n(deg)")
+        ax.set_ylabel(f"{name}\n({arm_unit if k < len(MOTORS) - 1 else '0-100'})")
     reason_ax = axes[-1]
     if traj.frame_reason is not None:
         reason_ax.plot(t, traj.frame_reason, "|", ms=6, color="tab:red")

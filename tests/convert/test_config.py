@@ -41,6 +41,9 @@ def test_bad_config_is_a_clear_error(tmp_path: Path) -> None:
     bad.write_text("output: {vcodec: mjpeg}\n")
     with pytest.raises(ValueError, match=r"bad\.yaml: output\.vcodec 'mjpeg' is not supported: use one"):
         load_config(bad)
+    bad.write_text("output: {camera_key: images.front}\n")
+    with pytest.raises(ValueError, match=r"output\.camera_key 'images\.front' is not a camera name"):
+        load_config(bad)
 
 
 BAD_FILES = {  # file text → what the message says (after the file's name)
@@ -51,7 +54,7 @@ BAD_FILES = {  # file text → what the message says (after the file's name)
         r"camera gives both a preset \('paper_stand'\) and a pose",
     "ik: {z_min_m: .nan}\n": r"ik\.z_min_m is NaN",
     "hand_pose: {tool_offset_m: [0, .nan, 0]}\n": r"hand_pose\.tool_offset_m is NaN",
-    "output: {camera_key: ''}\n": r"output\.camera_key '' must be a non-empty name",
+    "output: {camera_key: ''}\n": r"output\.camera_key '' is not a camera name",
     "camera: {preset: null, matrix: [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1]]}\n":
         r"camera: camera matrix: the 3×3 block must be a rotation",
     "fps: 0\n": "fps must be a positive rate or null",

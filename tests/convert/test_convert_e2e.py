@@ -9,9 +9,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
+from bag_helpers import hand_video_bag
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.motors import MotorNormMode
 from lerobot_units import lerobot_actions
@@ -20,10 +20,8 @@ from lerobot_handshadow.camera.model import load_camera_model
 from lerobot_handshadow.convert.__main__ import collect_bags, main
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.pipeline import convert_recordings
-from lerobot_handshadow.convert.recording.bag_writer import RealSenseBagWriter
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, action_limits
-from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -129,7 +127,19 @@ def test_features_match_a_dataset_lerobot_record_writes(converted_dataset, tmp_p
     np.testing.assert_allclose(recorded[: len(action)], action[: len(recorded)], atol=1e-3)
 
 
+def no_tracking_flag() -> str:
+    """``lerobot-train``'s flag that turns run tracking off: Trackio since LeRobot 0.7 (on by default,
+    uploading to a Hugging Face Space), wandb before."""
+    import dataclasses
+
+    from lerobot.configs.train import TrainPipelineConfig
+
+    fields = {field.name for field in dataclasses.fields(TrainPipelineConfig)}
+    return "--trackio.enable=false" if "trackio" in fields else "--wandb.enable=false"
+
+
 def test_lerobot_train_act_runs_on_a_converted_dataset(converted_dataset, tmp_path: Path) -> None:
+    """The README's ACT command, offline (tracking off, policy not pushed, backbone not downloaded)."""
     out = tmp_path / "train"
     cmd = [
         str(Path(sys.executable).with_name("lerobot-train")),
@@ -139,7 +149,7 @@ def test_lerobot_train_act_runs_on_a_converted_dataset(converted_dataset, tmp_pa
         "--policy.device=cpu",
         "--policy.push_to_hub=false",
         "--policy.pretrained_backbone_weights=null",
-        "--wandb.enable=false",
+        no_tracking_flag(),
         "--num_workers=0",
         "--batch_size=2",
         "--steps=2",
@@ -153,33 +163,15 @@ def test_lerobot_train_act_runs_on_a_converted_dataset(converted_dataset, tmp_pa
         text=True,
         timeout=900,
         stdin=subprocess.DEVNULL,
-        env={**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"},
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").stat().st_size > 1e6
 
 
-def _video_bag(video: Path, bag: Path, n_frames: int) -> None:
-    """The real hand video (resized to 640×360) as an SDK bag, with a constructed depth image: a
-    surface 0.45 m in front of the camera (where a hand under a head-mounted camera would be)."""
-    intr = Intrinsics(640, 360, 460.0, 460.0, 319.5, 179.5)
-    depth = np.full((intr.height, intr.width), 450, dtype=np.uint16)
-    capture = cv2.VideoCapture(str(video))
-    with RealSenseBagWriter(bag, intr, intr, RigidTransform.identity(), 0.001) as writer:
-        for k in range(n_frames):
-            ok, bgr = capture.read()
-            assert ok, f"could not read frame {k} of {video}"
-            rgb = cv2.cvtColor(
-                cv2.resize(bgr, (intr.width, intr.height), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB
-            )
-            writer.add_depth(k / 30.0, depth)
-            writer.add_color(k / 30.0, rgb)
-    capture.release()
-
-
 def test_real_hand_video_through_mediapipe(hand_video: Path, hand_model_path: Path, tmp_path: Path) -> None:
     bag = tmp_path / "hand_video.bag"
-    _video_bag(hand_video, bag, n_frames=90)
+    hand_video_bag(hand_video, bag, n_frames=90)
     root = tmp_path / "dataset"
     config = ConvertConfig()
     config.detector.model_path = str(hand_model_path)
@@ -419,3 +411,22 @@ def test_depth_video_and_simulated_view(converted_dataset, tmp_path: Path) -> No
     assert depth_m[v, u] == pytest.approx(truth.p_cam_m[kept[row], 0, 2], abs=0.01)
     sim_first, sim_mid = dataset[0][sim_key].numpy(), frame[sim_key].numpy()
     assert sim_first.std() > 0.01 and np.abs(sim_first - sim_mid).mean() > 0.002  # the arm moved
+
+
+def test_the_sample_is_named_by_how_to_make_it_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--sample`` converts a temporary recording, deleted afterwards: ``meta/handshadow/`` names the
+    command that writes it again instead (a 1 s sample here, to keep the test short)."""
+    from functools import partial
+
+    from lerobot_handshadow.convert.sample import builtin
+
+    monkeypatch.setattr(builtin, "SampleConfig", partial(builtin.SampleConfig, duration_s=1.0))
+    root = tmp_path / "sample"
+    assert main(["--sample", "--repo-id", "t/sample", "--root", str(root), "--no-progress"]) == 0
+    meta = root / "meta" / "handshadow"
+    (line,) = (meta / "recordings.txt").read_text().splitlines()
+    command = "python -m lerobot_handshadow.convert.sample handshadow_sample.bag --duration-s 1"
+    assert line == f"built-in sample ({command})"
+    (record,) = json.loads((meta / "episodes.json").read_text())
+    assert record["recording"] == line
+    assert record["frames"] == LeRobotDataset("t/sample", root=root).meta.total_frames

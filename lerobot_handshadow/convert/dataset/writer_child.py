@@ -9,6 +9,7 @@ the episode's rows to LeRobot and hands it the finished videos.
 from __future__ import annotations
 
 import contextlib
+import inspect
 import logging
 import os
 import threading
@@ -24,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm import tqdm
 
+from lerobot_handshadow.console import configure_logging
 from lerobot_handshadow.convert.dataset.dataset_writer import (
     ROBOT_TYPE,
     SimView,
@@ -41,8 +43,6 @@ if TYPE_CHECKING:
     from lerobot_handshadow.convert.dataset.video_encoder import VideoEncoder
 
 logger = logging.getLogger(__name__)
-
-LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
 @dataclass
@@ -63,7 +63,7 @@ def child_main(conn: Connection, progress: bool, log_level: int) -> None:
     ends the process, which has written nothing.
     """
     watch_recordings()  # a recording truncated while mapped fails its reading, not this process
-    logging.basicConfig(level=log_level, format=LOG_FORMAT, datefmt="%H:%M:%S")
+    configure_logging(log_level)
     # tqdm's default lock is a multiprocessing semaphore, which the exit below would leave to the
     # resource tracker (a "leaked semaphore" warning); the bars of this process need a thread lock.
     tqdm.set_lock(threading.RLock())
@@ -257,6 +257,7 @@ class _DatasetWriter:
             rgb_encoder=RGBEncoderConfig(**output.encoder_options()),
             streaming_encoding=True,  # save_episode takes finished videos (EncodedEpisode)
             encoder_threads=output.encoder_threads,
+            **never_drop_frames(LeRobotDataset.create),
         )
         logger.debug("dataset created in %.2f s", time.perf_counter() - started)
 
@@ -295,6 +296,15 @@ class _DatasetWriter:
                 self.dataset.clear_episode_buffer()
         finally:
             self.dataset.finalize()
+
+
+def never_drop_frames(create: Callable[..., Any]) -> dict[str, bool]:
+    """``LeRobotDataset.create``'s option that keeps a full streaming encoder from dropping frames
+    (LeRobot >= 0.7, ``encoder_drop_on_full``, True by default for live capture); empty for a LeRobot
+    without it, which never drops. We write offline: every frame must be in the video."""
+    if "encoder_drop_on_full" in inspect.signature(create).parameters:
+        return {"encoder_drop_on_full": False}
+    return {}
 
 
 @contextlib.contextmanager
