@@ -68,11 +68,6 @@ if [[ ! -x "$venv/bin/python" ]]; then
   echo "setup: creating $venv with $py ($("$py" --version))"
   "$py" -m venv "$venv"
 fi
-# pyrealsense2 (dev extra: tests play bags back with the RealSense SDK) needs the system libusb.
-if [[ $EUID -eq 0 ]] && command -v apt-get >/dev/null; then
-  apt-get install -y -qq libusb-1.0-0 >/dev/null \
-    || echo "setup: could not apt-get install libusb-1.0-0; the pyrealsense2 tests will skip" >&2
-fi
 pip=("$venv/bin/python" -m pip --disable-pip-version-check)
 echo "setup: installing lerobot_handshadow and its dependencies (first time: several minutes)"
 # The newest LeRobot the package supports (pip would otherwise keep an older one it finds).
