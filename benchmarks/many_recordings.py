@@ -38,7 +38,8 @@ from bench_common import (
     sample_bag,
 )
 from bench_common import write_json as save
-from rosbags.rosbag1 import Reader, Writer
+
+from lerobot_handshadow.convert.recording.bag_writer import write_prefix
 
 DURATIONS_S = (4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0, 7.5)
 CONFIGS = {
@@ -48,20 +49,6 @@ CONFIGS = {
 }
 
 
-def prefix_bag(src: Path, dst: Path, duration_s: float) -> Path:
-    """``src`` with only its first ``duration_s`` seconds (static info included)."""
-    with Reader(src) as reader, Writer(dst) as writer:
-        out = {
-            c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest)
-            for c in reader.connections
-        }
-        end_ns = reader.start_time + int(duration_s * 1e9)
-        for conn, t_ns, raw in reader.messages():
-            if t_ns <= end_ns:
-                writer.write(out[conn.id], t_ns, raw)
-    return dst
-
-
 def recordings() -> Path:
     folder = BENCH_DIR / "many_recordings"
     if len(list(folder.glob("*.bag"))) != len(DURATIONS_S):
@@ -69,7 +56,7 @@ def recordings() -> Path:
         folder.mkdir(parents=True)
         source = sample_bag(10.0)
         for k, duration in enumerate(DURATIONS_S):
-            prefix_bag(source, folder / f"take_{k}.bag", duration)
+            write_prefix(source, folder / f"take_{k}.bag", duration)
     return folder
 
 

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rosbags.rosbag1 import Reader, Writer
 
+from lerobot_handshadow.convert.recording.bag_writer import write_prefix
 from lerobot_handshadow.convert.sample.builtin import SampleConfig, write_sample_recording
 
 DURATIONS_S = (1.0, 1.2, 1.4, 1.6, 1.8, 2.0)
@@ -28,20 +28,6 @@ DURATIONS_S = (1.0, 1.2, 1.4, 1.6, 1.8, 2.0)
 CONFIG = "observe: {detect_workers: 1}\n"
 """One MediaPipe tracker per conversion: the track is then the sequential one, so runs with any
 number of workers must give the same actions bit for bit."""
-
-
-def truncated_copy(src: Path, dst: Path, duration_s: float) -> Path:
-    """``src`` with only the messages of its first ``duration_s`` seconds (static info included)."""
-    with Reader(src) as reader, Writer(dst) as writer:
-        out = {
-            c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest)
-            for c in reader.connections
-        }
-        end_ns = reader.start_time + int(duration_s * 1e9)
-        for conn, t_ns, raw in reader.messages():
-            if t_ns <= end_ns:
-                writer.write(out[conn.id], t_ns, raw)
-    return dst
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +39,7 @@ def recordings(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = work / "recordings"
     folder.mkdir()
     for k, duration in enumerate(DURATIONS_S):
-        truncated_copy(full, folder / f"take_{k}.bag", duration)
+        write_prefix(full, folder / f"take_{k}.bag", duration)
     (work / "config.yaml").write_text(CONFIG)
     return folder
 

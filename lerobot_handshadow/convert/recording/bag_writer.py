@@ -309,3 +309,20 @@ class RealSenseBagWriter:
             translation=types["geometry_msgs/msg/Vector3"](x=tx, y=ty, z=tz),
             rotation=types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
         )
+
+
+def write_prefix(src: Path, dst: Path, duration_s: float) -> Path:
+    """``dst``: the ROS1 bag ``src`` with only its messages of the first ``duration_s`` seconds (bag
+    time), the static description (written first) included: a shorter recording of the same take."""
+    from rosbags.rosbag1 import Reader
+
+    with Reader(src) as reader, Writer(dst) as writer:
+        out = {
+            c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest)
+            for c in reader.connections
+        }
+        end_ns = reader.start_time + round(duration_s * 1e9)
+        for conn, t_ns, raw in reader.messages():
+            if t_ns <= end_ns:
+                writer.write(out[conn.id], t_ns, raw)
+    return dst
