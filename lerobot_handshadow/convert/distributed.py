@@ -45,6 +45,7 @@ from lerobot_handshadow.convert.dataset.dataset_root import (
 )
 from lerobot_handshadow.convert.errors import ConversionError, NoEpisodeError
 from lerobot_handshadow.convert.pipeline import HANDSHADOW_META, ConversionResult, OnError, convert_recordings
+from lerobot_handshadow.convert.reattach import EPISODES_FILE
 
 logger = logging.getLogger(__name__)
 
@@ -514,28 +515,36 @@ def _stderr_to(log: Path | None) -> Iterator[TextIO]:
 def _merge_metadata(
     shard_roots: list[Path], staging: Path, skipped: list[quality.SkippedRecording]
 ) -> list[quality.EpisodeQuality]:
-    """Our ``meta/handshadow`` of the shards, episodes renumbered in shard order."""
+    """Our ``meta/handshadow`` of the shards, episodes renumbered in shard order (per-episode files,
+    ``quality.json`` and ``episodes.json`` entries)."""
     meta = staging / HANDSHADOW_META
     meta.mkdir(parents=True, exist_ok=True)
     reports: list[dict] = []
+    episodes: list[dict] = []
     recordings: list[str] = []
     for shard in shard_roots:
         source = shard / HANDSHADOW_META
         shard_reports = json.loads((source / "quality.json").read_text())
-        for j in range(len(shard_reports)):
-            k = len(reports) + j
+        for j, entry in enumerate(shard_reports):
+            k = len(reports)
             for suffix in (".npz", ".png"):
                 if (source / f"episode_{j:06d}{suffix}").is_file():
                     shutil.copy2(source / f"episode_{j:06d}{suffix}", meta / f"episode_{k:06d}{suffix}")
-        reports += shard_reports
+            reports.append({**entry, "episode_index": k})
+        offset = len(episodes)
+        episodes += [
+            {**entry, "episode_index": offset + j}
+            for j, entry in enumerate(json.loads((source / EPISODES_FILE).read_text()))
+        ]
         recordings += (source / "recordings.txt").read_text().splitlines()
     first = shard_roots[0] / HANDSHADOW_META
     for name in ("camera.json", "config.yaml"):
         shutil.copy2(first / name, meta / name)
     (meta / "quality.json").write_text(json.dumps(reports, indent=2))
+    (meta / EPISODES_FILE).write_text(json.dumps(episodes, indent=2))
     (meta / "recordings.txt").write_text("\n".join(recordings) + "\n")
     quality.save_skipped(skipped, meta / "skipped.json")
-    return [quality.EpisodeQuality(**r) for r in reports]
+    return quality.load_reports(meta / "quality.json")
 
 
 def main(argv: list[str] | None = None) -> int:

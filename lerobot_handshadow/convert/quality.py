@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -216,6 +216,13 @@ def save_reports(reports: list[EpisodeQuality], path: Path) -> None:
     """``quality.json``: one entry per episode, in episode order, with its ``episode_index``."""
     entries = [{"episode_index": k, **r.to_json()} for k, r in enumerate(reports)]
     path.write_text(json.dumps(entries, indent=2))
+
+
+def load_reports(path: Path) -> list[EpisodeQuality]:
+    """The reports of a ``quality.json`` (:func:`save_reports`), in episode order."""
+    names = {f.name for f in fields(EpisodeQuality)}
+    entries = json.loads(path.read_text())
+    return [EpisodeQuality(**{k: v for k, v in entry.items() if k in names}) for entry in entries]
 
 
 @dataclass(frozen=True)
