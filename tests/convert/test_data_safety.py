@@ -117,7 +117,8 @@ class Run:
 
 
 def _errors(stderr: str) -> list[str]:
-    return [line for line in stderr.splitlines() if " ERROR " in line]
+    """The converter's own error lines."""
+    return [line for line in stderr.splitlines() if " ERROR lerobot_handshadow" in line]
 
 
 def _load(root: Path, repo_id: str = "t/x") -> LeRobotDataset:
@@ -269,7 +270,7 @@ def test_stop_signals_at_any_point_leave_the_earlier_dataset_and_nothing_else(
     one_detector.write_text("observe: {detect_workers: 1}\n")
     for point, reached in POINTS.items():
         run = Run(["--bag", str(converted_dataset.bag), "--repo-id", "t/x", "--root", str(root),
-                   "--overwrite", "--config", str(one_detector)])
+                   "--overwrite", "--config", str(one_detector), "--verbose"])  # MediaPipe's log shown
         assert run.wait_for(partial(reached, run, root)), f"{point}: the run ended before it ({run.finish()})"
         run.proc.send_signal(signum)
         code, stderr = run.finish()
