@@ -9,7 +9,7 @@ import pytest
 from matplotlib.figure import Figure
 
 from lerobot_handshadow.convert.quality import plot_episode
-from lerobot_handshadow.robot.so101 import ActionUnits, joints_to_action
+from lerobot_handshadow.robot.so101 import ACTION_NAMES, ActionUnits, joints_to_action
 
 
 @pytest.mark.parametrize(("units", "arm_label"), [(ActionUnits.DEGREES, "(deg)"),
@@ -25,6 +25,7 @@ def test_the_plot_is_in_action_units_with_the_gripper_in_0_100(
     monkeypatch.setattr(Figure, "savefig", keep_axes)
     traj = converted_dataset.trajectory
     plot_episode(traj, converted_dataset.fps, tmp_path / "plot.png", units)
+    drawn = drawn[: len(ACTION_NAMES)]  # the joints' axes; the last one shows each frame's reason
     labels = [label for label, _ in drawn]
     assert labels[-1] == "gripper\n(0-100)" and all(label.endswith(arm_label) for label in labels[:-1])
     expected = joints_to_action(traj.q_rad, traj.gripper_rad, units)[traj.keep]

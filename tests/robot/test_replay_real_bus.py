@@ -21,6 +21,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+pytest.importorskip(
+    "scservo_sdk",
+    reason="the fake serial port sits under LeRobot 0.6's FeetechMotorsBus (scservo_sdk); LeRobot 0.7's "
+    "SerialMotorsBus drives the servos through rustypot, which this fake does not cover yet",
+)
 from fake_feetech_serial import ADDR, ServoChain
 from lerobot.datasets import LeRobotDataset
 from lerobot.motors import MotorNormMode
