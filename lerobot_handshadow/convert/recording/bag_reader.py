@@ -43,7 +43,6 @@ from rosbags.rosbag1 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from lerobot_handshadow.camera.lens import SUPPORTED_DISTORTION_MODELS
 from lerobot_handshadow.convert.depth.align import AlignConfig
 from lerobot_handshadow.convert.recording.bag_chunks import (
     BagMessage,
@@ -307,31 +306,11 @@ class RealSenseRecording(Recording):
             raise self._error(
                 f"no intrinsics for {stream.prefix}: topic {topic} (sensor_msgs/CameraInfo) is missing"
             )
-        K = np.asarray(info.K, dtype=np.float64)
         model = _normalise_model(str(info.distortion_model))
         D = [float(c) for c in np.asarray(info.D, dtype=np.float64)]
-        coeffs = (*D[:5], *([0.0] * max(0, 5 - len(D))))
-        intr = Intrinsics(
-            int(info.width),
-            int(info.height),
-            float(K[0]),
-            float(K[4]),
-            float(K[2]),
-            float(K[5]),
-            model,
-            coeffs,
+        return self._camera_info_intrinsics(
+            topic, info.width, info.height, info.K, model, info.distortion_model, D
         )
-        if not (intr.width > 0 and intr.height > 0 and intr.fx > 0 and intr.fy > 0):
-            raise self._error(
-                f"invalid intrinsics in {topic}: {intr.width}x{intr.height}, fx={intr.fx}, fy={intr.fy} "
-                "(expected positive sizes and focal lengths)"
-            )
-        if (intr.has_distortion and model not in SUPPORTED_DISTORTION_MODELS) or any(D[5:]):
-            raise self._error(
-                f"{topic}: distortion model {info.distortion_model!r} with coefficients {D} is not "
-                f"supported; expected one of {SUPPORTED_DISTORTION_MODELS} with 5 coefficients"
-            )
-        return intr
 
     def _fps(self, stream: StreamTopics) -> float:
         if stream.info is not None:

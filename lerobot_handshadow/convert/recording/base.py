@@ -19,6 +19,7 @@ from typing import Any, Self
 
 import numpy as np
 
+from lerobot_handshadow.camera.lens import SUPPORTED_DISTORTION_MODELS
 from lerobot_handshadow.convert.depth.align import AlignConfig, DepthAligner
 from lerobot_handshadow.convert.recording.timeline import ConstantRateTimeline, TimelineReport
 from lerobot_handshadow.types import Intrinsics, RGBDFrame, RigidTransform
@@ -56,6 +57,29 @@ class Recording(abc.ABC):
 
     def _error(self, problem: str) -> RecordingError:
         return RecordingError(f"{self.path}: {problem}")
+
+    def _camera_info_intrinsics(
+        self, where: str, width: int, height: int, K: Any, model: str, model_name: str, D: list[float]
+    ) -> Intrinsics:
+        """Intrinsics from a ``CameraInfo`` (``K`` row-major 3×3, ``model`` normalised from the message's
+        ``model_name``, coefficients ``D``), checked: positive sizes and focal lengths, a supported
+        model with at most 5 coefficients. ``where`` names the message in the errors."""
+        K = np.asarray(K, dtype=np.float64)
+        intr = Intrinsics(
+            int(width), int(height), float(K[0]), float(K[4]), float(K[2]), float(K[5]), model,
+            (*D[:5], *([0.0] * max(0, 5 - len(D)))),
+        )
+        if not (intr.width > 0 and intr.height > 0 and intr.fx > 0 and intr.fy > 0):
+            raise self._error(
+                f"invalid intrinsics in {where}: {intr.width}x{intr.height}, fx={intr.fx}, fy={intr.fy} "
+                "(expected positive sizes and focal lengths)"
+            )
+        if (intr.has_distortion and model not in SUPPORTED_DISTORTION_MODELS) or any(D[5:]):
+            raise self._error(
+                f"{where}: distortion model {model_name!r} with coefficients {D} is not supported; "
+                f"expected one of {SUPPORTED_DISTORTION_MODELS} with 5 coefficients"
+            )
+        return intr
 
     # -- what a format implements ---------------------------------------------------------
 

@@ -35,7 +35,6 @@ from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
-from lerobot_handshadow.camera.lens import SUPPORTED_DISTORTION_MODELS
 from lerobot_handshadow.convert.depth.align import AlignConfig
 from lerobot_handshadow.convert.recording.base import Recording, read_only, rotation_from_quaternion
 from lerobot_handshadow.convert.recording.timeline import measured_fps
@@ -293,28 +292,9 @@ class Rosbag2Recording(Recording):
         model = str(info.distortion_model).strip().lower().replace(" ", "_") or "none"
         model = DISTORTION_ALIASES.get(model, model)
         D = [float(c) for c in np.asarray(info.d, dtype=np.float64)]
-        K = np.asarray(info.k, dtype=np.float64)
-        intr = Intrinsics(
-            int(info.width),
-            int(info.height),
-            float(K[0]),
-            float(K[4]),
-            float(K[2]),
-            float(K[5]),
-            model,
-            (*D[:5], *([0.0] * max(0, 5 - len(D)))),
+        return self._camera_info_intrinsics(
+            f"the {role} camera_info", info.width, info.height, info.k, model, info.distortion_model, D
         )
-        if not (intr.width > 0 and intr.height > 0 and intr.fx > 0 and intr.fy > 0):
-            raise self._error(
-                f"invalid {role} camera_info: {intr.width}x{intr.height}, fx={intr.fx}, fy={intr.fy} "
-                "(expected positive sizes and focal lengths)"
-            )
-        if (intr.has_distortion and model not in SUPPORTED_DISTORTION_MODELS) or any(D[5:]):
-            raise self._error(
-                f"{role} camera_info: distortion model {info.distortion_model!r} with coefficients {D} is "
-                f"not supported; expected one of {SUPPORTED_DISTORTION_MODELS} with 5 coefficients"
-            )
-        return intr
 
     def _extrinsics(self, color_frame: str, depth_frame: str) -> RigidTransform:
         if self._aligned:
