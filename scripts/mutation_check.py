@@ -245,7 +245,7 @@ MUTATIONS = (
                 "ActionUnits.DEGREES",
             ),
         ),
-        ("tests/robot/test_replay_units.py",),
+        ("tests/robot/test_replay_units.py", "tests/robot/test_replay_real_bus.py -k expected_servo_ticks"),
     ),
     Mutation(
         "replay-no-step-cap",
