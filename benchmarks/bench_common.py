@@ -15,6 +15,7 @@ Inputs are generated once into ``outputs/bench/`` and reused:
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import logging
@@ -123,13 +124,21 @@ def timed[T](fn: Callable[[], T]) -> tuple[T, Timing]:
     return result, Timing(time.perf_counter() - wall0, time.process_time() - cpu0)
 
 
+def rendered_bag(stem: str, config: SampleConfig) -> Path:
+    """``config`` rendered (with ``.truth.npz``) on first use. The file name carries a digest of the
+    whole configuration (the synthetic hand's conventions included), so a changed sample is rendered
+    anew instead of read stale from the cache."""
+    digest = hashlib.sha1(repr(config).encode()).hexdigest()[:8]
+    path = BENCH_DIR / f"{stem}_{digest}.bag"
+    if not (path.is_file() and truth_path(path).is_file()):
+        logger.info("rendering %s (≈ 0.4–1.5 s per frame, once)", path)
+        write_sample_recording(path, config, overwrite=True)
+    return path
+
+
 def sample_bag(duration_s: float) -> Path:
     """The rendered sample of ``duration_s`` (with ``.truth.npz``), rendered on first use."""
-    path = BENCH_DIR / f"sample_{duration_s:g}s.bag"
-    if not (path.is_file() and truth_path(path).is_file()):
-        logger.info("rendering %s (≈ 0.4 s per frame, once)", path)
-        write_sample_recording(path, SampleConfig(duration_s=duration_s), overwrite=True)
-    return path
+    return rendered_bag(f"sample_{duration_s:g}s", SampleConfig(duration_s=duration_s))
 
 
 def looped_bag(duration_s: float, source_s: float = 10.0) -> Path:
@@ -138,10 +147,10 @@ def looped_bag(duration_s: float, source_s: float = 10.0) -> Path:
     The sample starts and ends in the same pose, so the loop is seamless; its last frame is skipped
     to avoid a repeated frame. Written streaming (one source pass per loop): memory stays flat.
     """
-    path = BENCH_DIR / f"looped_{duration_s:g}s.bag"
+    source = sample_bag(source_s)
+    path = BENCH_DIR / f"looped_{duration_s:g}s_from_{source.stem}.bag"
     if path.is_file():
         return path
-    source = sample_bag(source_s)
     partial = path.with_suffix(".partial")
     partial.unlink(missing_ok=True)
     with open_recording(source) as rec:

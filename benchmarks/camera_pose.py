@@ -29,7 +29,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from bench_common import BENCH_DIR, machine_info, machine_markdown, markdown_table, write_json
+from bench_common import machine_info, machine_markdown, markdown_table, rendered_bag, write_json
 
 from lerobot_handshadow.calibrate.static import calibrate_recording
 from lerobot_handshadow.convert.actions import retarget
@@ -54,7 +54,6 @@ from lerobot_handshadow.convert.sample.builtin import (
     SampleConfig,
     SampleTruth,
     truth_path,
-    write_sample_recording,
 )
 from lerobot_handshadow.convert.sample.printed_view import PrintViewConfig, render_print
 from lerobot_handshadow.robot.kinematics import load_chain
@@ -69,13 +68,10 @@ LENS = Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5, "brown_conrady", (0.1, -
 
 
 def recording(name: str, moving: bool) -> tuple[Path, SampleTruth]:
-    path = BENCH_DIR / f"camera_{name}_5s.bag"
-    if not (path.is_file() and truth_path(path).is_file()):
-        logger.info("rendering %s (≈ 1.5 s per frame, once)", path)
-        config = SampleConfig(
-            camera=HEAD_CAMERA, marker=MarkerConfig(), head_motion=HeadMotionConfig() if moving else None
-        )
-        write_sample_recording(path, config, overwrite=True)
+    config = SampleConfig(
+        camera=HEAD_CAMERA, marker=MarkerConfig(), head_motion=HeadMotionConfig() if moving else None
+    )
+    path = rendered_bag(f"camera_{name}_5s", config)
     return path, SampleTruth.load(truth_path(path))
 
 

@@ -33,6 +33,7 @@ from bench_common import (
     machine_info,
     machine_markdown,
     markdown_table,
+    rendered_bag,
     sample_bag,
     video_bag,
     write_json,
@@ -54,7 +55,6 @@ from lerobot_handshadow.convert.sample.builtin import (
     SampleTruth,
     Waypoint,
     truth_path,
-    write_sample_recording,
 )
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import MOTORS
@@ -257,10 +257,8 @@ def hard_cases() -> dict[str, dict[str, dict[str, str]]]:
     out = {}
     rows = []
     for name, change in HARD_CASES.items():
-        path = BENCH_DIR / f"hard_{list(HARD_CASES).index(name)}.bag"
         config = SampleConfig(duration_s=2.0, fps=15.0, **change)
-        if not (path.is_file() and truth_path(path).is_file()):
-            write_sample_recording(path, config, overwrite=True)
+        path = rendered_bag(f"hard_{list(HARD_CASES).index(name)}", config)
         truth = SampleTruth.load(truth_path(path))
         case = {}
         for label, make in (("old", old_config), ("new", new_config)):

@@ -90,9 +90,14 @@ gripper:
   offset_rad: -0.175
   phi_max_rad: 1.5707963267948966
 hand_pose:
-  # palm: a degenerate paper frame (|sin(e1, d)| < min_sin_angle) takes d from the palm plane
+  # palm: a degenerate frame (|sin(jaw line, d)| < min_sin_angle) takes d from the palm plane
   # (wrist → index/little-finger MCP midpoint); none: such a frame has no target (the paper).
   degenerate_fallback: palm
+  # knuckles: the jaw axis (tool x) is the knuckle line, index → little-finger MCP, made ⟂ the
+  # fingers' direction d, which is the approach; the wrist roll follows the palm. thumb_index:
+  # the paper's thumb MCP → index MCP, which on a real hand runs largely along the fingers (a
+  # thumb-up fist asks for roll 77° instead of ≈ 0).
+  jaw_axis: knuckles
   min_mcp_distance_m: 0.01
   min_sin_angle: 0.05
   thumb_jaw: moving

@@ -1,8 +1,8 @@
 # The paper's settings (REFERENCE.md §1), for comparisons: causal EMA smoothing of the 2-D
 # landmarks (α = 0.8, here applied to the 3-D landmarks) and of the joints (α_IK = 0.5), depth
 # from a single pixel, no gap bridging, the MCP midpoint itself as the tool point, and the
-# paper's [-100, 100] action range. Everything else keeps our defaults (consistent frames, limits
-# inside the IK, ...), which is what fixes the paper's 36 mm / 163° IK error.
+# paper's [-100, 100] action range. Everything else keeps our defaults (consistent frames, the
+# knuckle-line jaw axis, limits inside the IK, ...), which is what fixes the paper's 36 mm / 163° IK error.
 landmark_smoothing:
   method: ema
   ema_alpha: 0.8

@@ -79,6 +79,18 @@ MUTATIONS = (
         (CONVENTIONS,),
     ),
     Mutation(
+        "jaw-axis-thumb-index",
+        "jaw axis back to the paper's thumb MCP → index MCP (runs along a real hand's fingers)",
+        (
+            (
+                f"{PKG}/convert/retarget/hand_pose.py",
+                'jaw_axis: Literal["knuckles", "thumb_index"] = "knuckles"',
+                'jaw_axis: Literal["knuckles", "thumb_index"] = "thumb_index"',
+            ),
+        ),
+        (CONVENTIONS,),
+    ),
+    Mutation(
         "gripper-reversed",
         "gripper 0–100 reversed (100 = closed)",
         (

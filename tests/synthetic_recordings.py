@@ -2,9 +2,12 @@
 
 The scripted pick-and-place of the built-in sample (``sample_truth``: joint trajectory → FK →
 the hand asking for that pose) is written as an SDK-layout bag without the slow ray-cast render:
-the colour image is a plain backdrop (the landmarks come from a replay file holding the true
-pixels) and the depth image is the table plane (base z = 0) with a disc of each landmark's depth,
-the nearest surface winning, as a real depth camera sees a hand over a table.
+the colour image is a plain backdrop and the landmarks come from a replay file holding what a
+perfect detector would give: the true pixels and the true metric hand (MediaPipe's "world
+landmarks": the camera-frame landmarks about their mean). The depth image is the table plane (base
+z = 0) with a disc around each landmark at the depth of the skin over it (the joint's depth less
+the anthropometric ``SURFACE_OFFSET_M`` the lift stage assumes), the nearest surface winning, as a
+real depth camera sees a hand over a table.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 
 from lerobot_handshadow.camera.lens import pixel_rays
 from lerobot_handshadow.convert.hands.replay_detector import save_detections
+from lerobot_handshadow.convert.lift.config_lift import SURFACE_OFFSET_M
 from lerobot_handshadow.convert.sample.builtin import (
     SampleConfig,
     SampleTruth,
@@ -74,10 +78,14 @@ def write_ground_truth_recording(
     detections: list[list[HandDetection]] = []
     with sample_bag_writer(bag, config) as writer:
         for k, t_s in enumerate(truth.t_s):
-            depth = hand_depth_m(table, truth.uv_px[k], truth.p_cam_m[k, :, 2], DISC_RADIUS_PX)
+            skin_z_m = truth.p_cam_m[k, :, 2] - np.asarray(SURFACE_OFFSET_M)
+            depth = hand_depth_m(table, truth.uv_px[k], skin_z_m, DISC_RADIUS_PX)
             writer.add_depth(float(t_s), np.rint(depth / config.depth_units_m).astype(np.uint16))
             writer.add_color(float(t_s), backdrop)
-            hand = HandDetection(uv_px=truth.uv_px[k], presence=np.ones(21), handedness="Right", score=1.0)
+            world_m = truth.p_cam_m[k] - truth.p_cam_m[k].mean(axis=0)
+            hand = HandDetection(
+                uv_px=truth.uv_px[k], presence=np.ones(21), handedness="Right", score=1.0, p_world_m=world_m
+            )
             detections.append([] if k in drop_frames else [hand])
     save_detections(landmarks, truth.t_s, detections)
     return truth

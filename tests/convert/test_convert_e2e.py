@@ -19,6 +19,7 @@ from lerobot_units import lerobot_actions
 from lerobot_handshadow.camera.model import load_camera_model
 from lerobot_handshadow.convert.__main__ import collect_bags, main
 from lerobot_handshadow.convert.config import ConvertConfig
+from lerobot_handshadow.convert.lift.config_lift import SURFACE_OFFSET_M
 from lerobot_handshadow.convert.pipeline import convert_recordings
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, action_limits
@@ -181,9 +182,11 @@ def test_real_hand_video_through_mediapipe(hand_video: Path, hand_model_path: Pa
     _, action, _ = _table(root, "local/hand_video")
     assert len(action) >= 0.9 * 90 and np.isfinite(action).all()
     assert np.ptp(action[:, 5]) > 10.0  # the hand goes from open palm to pinch: the gripper moves
-    # The pose, against the detected hand in the image (issue 22, measured on the first 90 frames:
-    # tool point inside the landmarks' box ± 20 px in 96.7 % of frames; the projected jaw axis along
-    # thumb MCP → index MCP, median 0.23°, max 4.4°; the open palm opens the gripper, 73.7-74.5).
+    # The pose, against the detected hand in the image. Measured on the first 90 frames: tool point
+    # inside the landmarks' box ± 20 px in 100 % of frames; the projected jaw axis (tool x) on the
+    # little-finger side of the index knuckle, at median 34.5°, max 52.6° from the image's knuckle line
+    # 5 → 17 (the axis is that line made ⟂ the fingers' direction in 3-D, which a projection does not
+    # keep); the open palm opens the gripper (71.7).
     traj = Trajectory.load(root / "meta" / "handshadow" / "episode_000000.npz")
     camera = load_camera_model(root / "meta" / "handshadow" / "camera.json")
     ok = traj.target_valid & traj.keep
@@ -192,9 +195,10 @@ def test_real_hand_video_through_mediapipe(hand_video: Path, hand_model_path: Pa
     inside = np.all((origin >= uv.min(axis=1) - 20) & (origin <= uv.max(axis=1) + 20), axis=1)
     assert inside.mean() > 0.9, inside.mean()
     jaw = camera.project(T[:, :3, 3] + 0.05 * T[:, :3, 0]) - origin
-    knuckles = uv[:, 5] - uv[:, 2]
+    knuckles = uv[:, 17] - uv[:, 5]
     cos = np.sum(jaw * knuckles, 1) / np.linalg.norm(jaw, axis=1) / np.linalg.norm(knuckles, axis=1)
-    assert np.degrees(np.median(np.arccos(np.clip(cos, -1, 1)))) < 1.0
+    angle_deg = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    assert np.median(angle_deg) < 60.0 and angle_deg.max() < 80.0, (np.median(angle_deg), angle_deg.max())
     assert np.median(traj.action[ok][:45, 5]) > 60.0  # open palm: gripper open
 
 
@@ -408,7 +412,8 @@ def test_depth_video_and_simulated_view(converted_dataset, tmp_path: Path) -> No
     frame = dataset[row]
     depth_m = frame[depth_key].numpy().squeeze() / 1000.0  # LeRobot decodes depth in millimetres
     u, v = np.rint(truth.uv_px[kept[row], 0]).astype(int)  # the wrist
-    assert depth_m[v, u] == pytest.approx(truth.p_cam_m[kept[row], 0, 2], abs=0.01)
+    skin_m = truth.p_cam_m[kept[row], 0, 2] - SURFACE_OFFSET_M[0]  # the fixture's depth is the skin's
+    assert depth_m[v, u] == pytest.approx(skin_m, abs=0.005)
     sim_first, sim_mid = dataset[0][sim_key].numpy(), frame[sim_key].numpy()
     assert sim_first.std() > 0.01 and np.abs(sim_first - sim_mid).mean() > 0.002  # the arm moved
 

@@ -42,8 +42,8 @@ WAYPOINTS = np.array([
     [-0.41, -0.20, -0.26, 1.32, 0.00],
 ])
 GRIPPER = np.array([1.2, 1.2, 0.087, 0.087, 1.2, 1.2])
-USED_LANDMARKS = [0, 2, 3, 4, 5, 7, 8]
-"""What target pose and gripper angle read: wrist, thumb MCP/IP/tip, index MCP/DIP/tip."""
+USED_LANDMARKS = [0, 2, 3, 4, 5, 7, 8, 17]
+"""What target pose and gripper angle read: wrist, thumb MCP/IP/tip, index MCP/DIP/tip, little MCP."""
 
 
 def _pick_and_place(frames_per_segment: int = 24) -> tuple[np.ndarray, np.ndarray]:
@@ -128,12 +128,13 @@ def _run(px_noise: float = 0.0, depth_noise: float = 0.0, seed: int = 0) -> dict
 
 
 def test_noise_free_round_trip_recovers_the_script() -> None:
-    """Bounds ~2x the values measured on this deterministic script (121 frames, issue 22):
-    medians joint 0.0080°, FK vs target 0.013 mm, FK vs truth 0.017 mm, orientation 0.0135°,
-    gripper 1e-14 units; on the 85 frames that see every landmark they read (70 %): max joint
-    0.24°, FK vs truth 0.086 mm, gripper 7e-14. The 36 occluded frames read the occluder's depth
-    (a real camera's failure too): median worst joint 0.20°, FK vs truth 0.59 mm, but 10 of them
-    are off by > 1° / > 5 mm (up to 75.7°, 86.9 mm): bounded by count."""
+    """Bounds ~2x the values measured on this deterministic script (121 frames): medians joint
+    0.014°, FK vs target 0.0057 mm, FK vs truth 0.018 mm, orientation 0.017°, gripper 3e-14 units;
+    on the 87 frames that see every landmark they read (72 %): max joint 0.24°, FK vs truth 0.087
+    mm, gripper 8e-14. The 34 occluded frames read the occluder's depth (a real camera's failure
+    too; this is the paper's per-landmark deprojection, which the lift stage's fit corrects): median
+    worst joint 4.0°, FK vs truth 2.6 mm; 23 of them are off by > 1°, 13 by > 5 mm (up to 127°,
+    76 mm: a hidden little-finger knuckle turns the jaw axis): bounded by count."""
     r = _run()
     assert r["found"].all() and r["reachable"].all()
     assert np.median(r["joint_err_deg"]) < 0.02
@@ -147,16 +148,16 @@ def test_noise_free_round_trip_recovers_the_script() -> None:
     assert r["fk_vs_truth_mm"][seen].max() < 0.2
     assert r["gripper_err_units"][seen].max() < 1e-6
     worst_occluded = r["joint_err_deg"][~seen].max(axis=1)
-    assert np.median(worst_occluded) < 0.4 and np.median(r["fk_vs_truth_mm"][~seen]) < 1.2
-    assert (worst_occluded > 1.0).sum() <= 12 and (r["fk_vs_truth_mm"][~seen] > 5.0).sum() <= 12
+    assert np.median(worst_occluded) < 8.0 and np.median(r["fk_vs_truth_mm"][~seen]) < 5.0
+    assert (worst_occluded > 1.0).sum() <= 27 and (r["fk_vs_truth_mm"][~seen] > 5.0).sum() <= 17
 
 
 @pytest.mark.parametrize("px_noise", [1.0, 3.0])
 def test_noisy_round_trip_degrades_gracefully(px_noise: float) -> None:
-    """1–3 px landmark noise and 1 % depth noise (seed 0). Measured (issue 22) at 1 px / 3 px:
-    median FK vs truth 1.93 / 4.44 mm, orientation 1.68 / 5.02°, gripper 0.67 / 6.33 units; every
-    frame found. Bounds ~2x those."""
-    bounds = {1.0: (4.0, 3.5, 1.4), 3.0: (9.0, 10.0, 13.0)}[px_noise]
+    """1–3 px landmark noise and 1 % depth noise (seed 0). Measured at 1 px / 3 px: median FK vs
+    truth 1.26 / 3.52 mm, orientation 1.75 / 5.74°, gripper 0.72 / 1.99 units; every frame found.
+    Bounds ~2x those."""
+    bounds = {1.0: (2.5, 3.5, 1.4), 3.0: (7.0, 11.0, 4.0)}[px_noise]
     r = _run(px_noise=px_noise, depth_noise=0.01)
     assert r["found"].mean() > 0.95
     ok = r["found"]

@@ -1,17 +1,24 @@
 """Target gripper pose from 3-D hand landmarks (the paper's construction + a fixed hand→tool map).
 
-Hand frame (paper, REFERENCE §1 step 4), from landmarks in any frame (here the base frame, m):
+Hand frame ``[e1 e2 e3]`` from landmarks in any frame (here the base frame, m), with the centre
+``c`` = midpoint of thumb MCP (2) and index MCP (5) and the finger direction
+``d = norm(u_thumb + u_index)``, unit vectors MCP → tip (2→4, 5→8); when a tip is missing
+``d = norm(c − wrist)`` (REFERENCE §1 step 4). ``e1`` is the jaw-opening direction (thumb → index
+side), ``e2`` the approach, ``e3 = e1 × e2``. ``jaw_axis`` chooses ``e1``:
 
-* centre ``c`` = midpoint of thumb MCP (2) and index MCP (5);
-* ``e1 = norm(P5 − P2)`` — thumb → index, the jaw-opening direction;
-* ``d = norm(u_thumb + u_index)`` with unit vectors MCP → tip (2→4, 5→8); fallback when a tip is
-  missing: ``d = norm(c − wrist)``;
-* ``e3 = norm(e1 × d)``, ``e2 = e3 × e1`` — ``e2`` is the approach direction (``d`` made ⟂ ``e1``).
+* ``knuckles`` (default): the knuckle line, index MCP (5) → little-finger MCP (17), made ⟂ ``d``;
+  ``e2 = d``. The knuckles run across the palm, so the roll follows the palm (the forearm's
+  pronation), and the approach is the fingers' direction itself. Without the little-finger MCP the
+  line is thumb MCP → index MCP.
+* ``thumb_index`` (the paper): ``e1 = norm(P5 − P2)``, ``e3 = norm(e1 × d)``, ``e2 = e3 × e1``.
+  On a real hand the thumb's MCP sits ~25 mm nearer the wrist than the index's, so this ``e1`` runs
+  largely along the fingers (62–78° from the knuckle line in ``synthetic_hand``'s pinch): MediaPipe's
+  landmarks of a thumb-up fist ask for a wrist roll of 77° instead of ≈ 0.
 
-Where that frame is degenerate (``|sin(e1, d)| < min_sin_angle``: the finger direction runs along the
-knuckles) and ``degenerate_fallback: palm``, ``d`` is taken in the palm plane instead: from the wrist
-(0) to the middle of the index (5) and little-finger (17) MCPs, so every hand with its knuckles and
-wrist gives a target. :data:`TARGET_PATHS` names the path each frame took (``TargetTrack.path``).
+Where the frame is degenerate (``|sin(e1 line, d)| < min_sin_angle``: the finger direction runs along
+the jaw line) and ``degenerate_fallback: palm``, ``d`` is taken in the palm plane instead: from the
+wrist (0) to the middle of the index (5) and little-finger (17) MCPs, so every hand with its knuckles
+and wrist gives a target. :data:`TARGET_PATHS` names the path each frame took (``TargetTrack.path``).
 
 SO-101 ``gripper_frame_link`` (the IK tool frame, official URDF): ``z`` = approach; the moving jaw
 turns about tool ``−y`` and sits on the tool ``−x`` side, so the jaws open along tool ``x``
@@ -19,11 +26,13 @@ turns about tool ``−y`` and sits on the tool ``−x`` side, so the jaws open a
 
     tool x = e1 (thumb → index),  tool z = e2 (approach),  tool y = z × x = −e3,
 
-i.e. the thumb plays the moving jaw and the index the fixed jaw: a right hand in a thumb-up
-"handshake" pinch asks for wrist roll ≈ 0 and a palm-down pinch for roll ≈ −90°, both well inside
-the roll range (±160°). ``thumb_jaw="fixed"`` turns the map by 180° about the approach.
-Using ``[e1 e2 e3]`` directly as the tool orientation (the reference implementation's omission)
-is 90° off for a hand posed like the gripper.
+i.e. the thumb plays the moving jaw and the index the fixed jaw. Checked against the URDF and
+MediaPipe's real landmarks (``tests/convert/retarget/test_conventions.py``): a thumb-up "handshake"
+(fingers forward, thumb on top) asks for wrist roll ≈ 0, a right hand palm down (thumb on the
+robot's left) for roll ≈ +90° and a left hand palm down for ≈ −90°, all inside the roll range
+(−157° … +163°). ``thumb_jaw="fixed"`` turns the map by 180° about the approach. Using
+``[e1 e2 e3]`` directly as the tool orientation (the reference implementation's omission) is 90° off
+for a hand posed like the gripper.
 
 The tool point is ``c + R_base_tool @ tool_offset_m``: the offset (tool frame, m) moves the target
 from the knuckles to the pinch point between thumb and index tips, where the gripper frame sits.
@@ -65,10 +74,14 @@ class HandPoseConfig:
     the paper's target (the knuckle midpoint)."""
     thumb_jaw: Literal["moving", "fixed"] = "moving"
     """Which SO-101 jaw the thumb plays (see the module docstring)."""
+    jaw_axis: Literal["knuckles", "thumb_index"] = "knuckles"
+    """``e1``: the knuckle line (index → little-finger MCP) made ⟂ the finger direction, or the
+    paper's thumb MCP → index MCP (see the module docstring)."""
     min_mcp_distance_m: float = 0.01
     """Thumb/index MCPs closer than this give no target (degenerate detection)."""
     min_sin_angle: float = 0.05
-    """``e1`` and ``d`` closer to parallel than asin(0.05) ≈ 3° are degenerate."""
+    """A jaw line (``e1`` before orthogonalisation) and ``d`` closer to parallel than asin(0.05) ≈ 3°
+    are degenerate."""
     degenerate_fallback: Literal["palm", "none"] = "palm"
     """A degenerate frame takes ``d`` from the palm plane (wrist → index/little-finger MCP midpoint);
     ``none``: it gives no target (the paper)."""
@@ -78,6 +91,10 @@ class HandPoseConfig:
             raise ValueError(
                 f"HandPoseConfig.degenerate_fallback must be 'palm' or 'none', got "
                 f"{self.degenerate_fallback!r}"
+            )
+        if self.jaw_axis not in ("knuckles", "thumb_index"):
+            raise ValueError(
+                f"HandPoseConfig.jaw_axis must be 'knuckles' or 'thumb_index', got {self.jaw_axis!r}"
             )
 
 
@@ -168,13 +185,18 @@ def hand_frames(
     valid = valid & np.isfinite(p_m).all(axis=2)
     p2, p5 = p_m[:, THUMB_MCP], p_m[:, INDEX_MCP]
     c = 0.5 * (p2 + p5)
-    e1, width = _unit(p5 - p2)
+    _, width = _unit(p5 - p2)
+    if config.jaw_axis == "knuckles":
+        line, _ = _unit(np.where(valid[:, PINKY_MCP, None], p_m[:, PINKY_MCP] - p5, p5 - p2))
+    else:
+        line, _ = _unit(p5 - p2)
     tips = valid[:, THUMB_TIP] & valid[:, INDEX_TIP]
     u_thumb, _ = _unit(p_m[:, THUMB_TIP] - p2)
     u_index, _ = _unit(p_m[:, INDEX_TIP] - p5)
     d_tips, _ = _unit(u_thumb + u_index)
     d_wrist, _ = _unit(c - p_m[:, WRIST])
-    e3, sin_angle = _unit(_cross(e1, np.where(tips[:, None], d_tips, d_wrist)))
+    d = np.where(tips[:, None], d_tips, d_wrist)
+    _, sin_angle = _unit(_cross(line, d))
     base_ok = valid[:, THUMB_MCP] & valid[:, INDEX_MCP] & (width >= config.min_mcp_distance_m)
     ok = base_ok & (tips | valid[:, WRIST])
     degenerate = ok & ~(sin_angle >= config.min_sin_angle)
@@ -182,12 +204,19 @@ def hand_frames(
     path = np.where(ok, np.where(tips, PATH_TIPS, PATH_WRIST), PATH_NONE).astype(np.int8)
     if config.degenerate_fallback == "palm":
         d_palm, _ = _unit(0.5 * (p_m[:, INDEX_MCP] + p_m[:, PINKY_MCP]) - p_m[:, WRIST])
-        e3_palm, sin_palm = _unit(_cross(e1, d_palm))
+        _, sin_palm = _unit(_cross(line, d_palm))
         palm = base_ok & ~ok & valid[:, WRIST] & valid[:, PINKY_MCP] & (sin_palm >= config.min_sin_angle)
-        e3 = np.where(palm[:, None], e3_palm, e3)
+        d = np.where(palm[:, None], d_palm, d)
         path[palm] = PATH_PALM
         ok |= palm
-    e2 = _cross(e3, e1)
+    if config.jaw_axis == "knuckles":
+        e2 = d
+        e1, _ = _unit(line - np.vecdot(line, d)[:, None] * d)
+        e3 = _cross(e1, e2)
+    else:
+        e1 = line
+        e3, _ = _unit(_cross(e1, d))
+        e2 = _cross(e3, e1)
     R = np.stack([e1, e2, e3], axis=2)
     c[~ok], R[~ok] = np.nan, np.nan
     return c, R, ~tips, ok, path, degenerate

@@ -65,17 +65,17 @@ GRASP_RAD = 0.4
 """Gripper angle while holding the block: the hand's thumb and index pads ≈ 30 mm apart."""
 DEFAULT_WAYPOINTS: tuple[Waypoint, ...] = (
     # Tool point (gripper_frame_link) in the base frame; approach pitched ≈ 20° down; wrist rolled
-    # -2.6 rad, so the stand camera sees the back of the hand with thumb and index unoccluded
-    # (the view MediaPipe tracks best here, and whose depth reaches the thumb and index).
-    Waypoint(0.00, (-0.462, -0.46, 1.04, -0.24, -2.6), OPEN_RAD),  # start (0.28, 0.13, 0.11) m, open
-    Waypoint(0.16, (-0.332, -0.48, 0.90, -0.08, -2.6), OPEN_RAD),  # above the block (0.30, 0.10, 0.13)
-    Waypoint(0.28, (-0.332, -0.12, 1.06, -0.60, -2.6), OPEN_RAD),  # down at it (0.30, 0.10, 0.08)
-    Waypoint(0.37, (-0.332, -0.12, 1.06, -0.60, -2.6), GRASP_RAD),  # pinch closed
-    Waypoint(0.50, (-0.332, -0.48, 0.90, -0.08, -2.6), GRASP_RAD),  # lifted
-    Waypoint(0.65, (-0.688, -0.28, 0.68, -0.04, -2.6), GRASP_RAD),  # moved (0.27, 0.20, 0.14)
-    Waypoint(0.76, (-0.688, 0.04, 0.86, -0.56, -2.6), GRASP_RAD),  # lowered (0.27, 0.20, 0.08)
-    Waypoint(0.85, (-0.688, 0.04, 0.86, -0.56, -2.6), OPEN_RAD),  # released
-    Waypoint(1.00, (-0.462, -0.46, 1.04, -0.24, -2.6), OPEN_RAD),  # retracted to the start
+    # +2.45 rad, so the stand camera sees the back of the hand, thumb and index unoccluded (the
+    # view MediaPipe tracks best here, and whose depth reaches the thumb and index).
+    Waypoint(0.00, (-0.462, -0.46, 1.04, -0.24, 2.45), OPEN_RAD),  # start (0.28, 0.13, 0.11) m, open
+    Waypoint(0.16, (-0.332, -0.48, 0.90, -0.08, 2.45), OPEN_RAD),  # above the block (0.30, 0.10, 0.13)
+    Waypoint(0.28, (-0.332, -0.12, 1.06, -0.60, 2.45), OPEN_RAD),  # down at it (0.30, 0.10, 0.08)
+    Waypoint(0.37, (-0.332, -0.12, 1.06, -0.60, 2.45), GRASP_RAD),  # pinch closed
+    Waypoint(0.50, (-0.332, -0.48, 0.90, -0.08, 2.45), GRASP_RAD),  # lifted
+    Waypoint(0.65, (-0.688, -0.28, 0.68, -0.04, 2.45), GRASP_RAD),  # moved (0.27, 0.20, 0.14)
+    Waypoint(0.76, (-0.688, 0.04, 0.86, -0.56, 2.45), GRASP_RAD),  # lowered (0.27, 0.20, 0.08)
+    Waypoint(0.85, (-0.688, 0.04, 0.86, -0.56, 2.45), OPEN_RAD),  # released
+    Waypoint(1.00, (-0.462, -0.46, 1.04, -0.24, 2.45), OPEN_RAD),  # retracted to the start
 )
 """Pick at the 3rd–4th waypoints, place at the 7th–8th (tool heights equal, block on the table)."""
 

@@ -56,8 +56,14 @@ def _recording(folder: Path, name: str, head_motion: HeadMotionConfig | None):
     )
     truth = write_sample_recording(bag, config)
     landmarks = folder / f"{name}.landmarks.npz"
+    shapes = truth.p_cam_m - truth.p_cam_m.mean(axis=1, keepdims=True)  # a perfect detector's metric hand
     save_detections(
-        landmarks, truth.t_s, [[HandDetection(uv, np.ones(21), "Right", 1.0)] for uv in truth.uv_px]
+        landmarks,
+        truth.t_s,
+        [
+            [HandDetection(uv, np.ones(21), "Right", 1.0, p_world_m=w)]
+            for uv, w in zip(truth.uv_px, shapes, strict=True)
+        ],
     )
     return bag, landmarks, truth
 
@@ -100,16 +106,16 @@ def _arm_error(recording, camera: CameraPoseConfig):
 
 
 def test_converter_follows_the_moving_camera(head_recording, still_recording) -> None:
-    """The same reach seen by a still and by a moving camera, through the converter (rendered depth
-    at the true pixels: the depth of the skin, not of the joints, sets a common baseline error).
-    Measured mean arm joint error to the script: still camera 35.5°, head motion with
-    ``camera.mode: marker`` 36.3° (+0.8°), head motion with one fixed (the mean) pose 44.6°
-    (+9.1°). Bounds: marker within 1.6° of still, the fixed pose > 4.5° worse (the issue's
-    1° criterion is measured on the whole 5 s task by ``benchmarks/camera_pose.py``)."""
+    """The same reach seen by a still and by a moving camera, through the converter (rendered depth,
+    a perfect detector's pixels and metric hand). Measured mean arm joint error to the script:
+    still camera 0.88°, head motion with ``camera.mode: marker`` 1.09° (+0.21°), head motion with one
+    fixed (the mean) pose 22.8° (+21.9°). Bounds: marker within 0.5° of still, the fixed pose > 10°
+    worse (the issue's 1° criterion is measured on the whole 5 s task by
+    ``benchmarks/camera_pose.py``)."""
     still, _ = _arm_error(still_recording, HEAD_CAMERA)
     tracked, traj = _arm_error(head_recording, dataclasses.replace(HEAD_CAMERA, mode="marker"))
     fixed, _ = _arm_error(head_recording, HEAD_CAMERA)
-    assert abs(tracked - still) < 1.6 and fixed > still + 4.5, (still, tracked, fixed)
+    assert abs(tracked - still) < 0.5 and fixed > still + 10.0, (still, tracked, fixed)
     assert traj.camera_pose_valid.all() and np.isfinite(traj.T_base_cam).all()
 
 

@@ -227,8 +227,9 @@ def _jaw_hand(urdf: Urdf, T_base_tool: np.ndarray, gripper_rad: float) -> np.nda
 WORDS = {
     # name: (tool axes x, y, z in the base frame as the words give them, expected wrist roll deg)
     "handshake, thumb up, pointing forward": (np.column_stack([-Z, Y, X]), 0.0),
-    # (hand_pose's docstring says −90° here; the URDF and PyBullet put the moving jaw on the left at +90°)
+    # a right hand; the URDF and PyBullet put the moving jaw on the left at +90°
     "palm down, thumb left, pointing forward": (np.column_stack([-Y, -Z, X]), 90.0),
+    "palm down, thumb right (a left hand), pointing forward": (np.column_stack([Y, Z, X]), -90.0),
     "pointing down at the table, palm to the robot, thumb left": (np.column_stack([-Y, -X, -Z]), None),
 }
 
@@ -323,17 +324,16 @@ def test_thumbs_up_puts_the_thumb_on_the_upper_jaw(thumbs_up: tuple[Path, Path])
     assert (p[5] - p[2]) @ X > 0.0 and (p[5] - p[2]) @ Z < 0.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "hand_pose's docstring: a thumb-up handshake asks for wrist roll ≈ 0. On MediaPipe's real thumbs-up "
-        "landmarks it asks for roll +76.5° with the approach 69° off the fist's direction: e1 (thumb MCP → "
-        "index MCP) of a real hand runs mostly along the fingers, not across them. Issue 22 report."
-    ),
-)
 def test_thumbs_up_handshake_asks_for_wrist_roll_zero(urdf: Urdf, thumbs_up: tuple[Path, Path]) -> None:
-    """The claim of ``hand_pose``: a right hand's thumb-up handshake → wrist roll ≈ 0 (±30°)."""
-    target = gripper_target_from_landmarks(_thumbs_up_in_base(thumbs_up[1]), ALL, HandPoseConfig())
+    """``hand_pose``'s claim on a real hand: MediaPipe's landmarks of the thumb-up photo, thumb on
+    top, ask for wrist roll ≈ 0 (the paper's thumb → index MCP jaw axis asks for 77°).
+
+    Measured 9.4°, tolerance 20° (≈ 2×): the photo's knuckle line leans 5.6° from the image's
+    vertical, and the curled index turns the fingers' direction 30° up towards the camera."""
+    p = _thumbs_up_in_base(thumbs_up[1])
+    target = gripper_target_from_landmarks(p, ALL, HandPoseConfig())
     roll_deg, residual_deg = wrist_roll_for(urdf, target.T_base_tool[:3, :3])
     assert residual_deg < 3.0
-    assert abs(roll_deg) < 30.0, f"roll {roll_deg:.1f}°"
+    assert abs(roll_deg) < 20.0, f"roll {roll_deg:.1f}°"
+    paper = gripper_target_from_landmarks(p, ALL, HandPoseConfig(jaw_axis="thumb_index"))
+    assert abs(wrist_roll_for(urdf, paper.T_base_tool[:3, :3])[0]) > 60.0  # the paper's axis: far off

@@ -52,15 +52,22 @@ def _hand_posed_like_gripper(q_rad: np.ndarray, config: HandPoseConfig) -> tuple
     p[2] = c + 0.022 * side  # thumb MCP on the moving-jaw side
     p[5] = c - 0.022 * side  # index MCP on the fixed-jaw side
     p[4] = p[2] + 0.06 * approach - 0.01 * side  # fingertips forward, slightly towards each other
-    p[8] = p[5] + 0.07 * approach + 0.01 * side
+    p[8] = p[5] + 0.07 * approach + 0.07 / 6 * side  # (the same angle to the approach as the thumb)
     p[3], p[7] = 0.5 * (p[2] + p[4]), 0.5 * (p[5] + p[8])
+    for k, mcp in enumerate((9, 13, 17)):  # the other knuckles beyond the index, nearer the wrist
+        p[mcp] = p[5] - 0.019 * (k + 1) * side - 0.005 * (k + 1) * approach
     p[0] = c - 0.08 * approach + 0.01 * normal
     return p, T_tool
 
 
+@pytest.mark.parametrize("jaw_axis", ["knuckles", "thumb_index"])
 @pytest.mark.parametrize("offset", [(0.0, 0.0, 0.0), (0.0, 0.0, 0.06), (0.01, -0.02, 0.05)])
-def test_hand_posed_like_the_gripper_asks_for_exactly_that_pose(offset: tuple[float, float, float]) -> None:
-    config = HandPoseConfig(tool_offset_m=offset)
+def test_hand_posed_like_the_gripper_asks_for_exactly_that_pose(
+    offset: tuple[float, float, float], jaw_axis: str
+) -> None:
+    """A hand laid on the jaws with its knuckle line across the approach: both jaw axes agree
+    (the tips converge symmetrically, so ``d`` is the approach and ``e1`` the jaw line)."""
+    config = HandPoseConfig(tool_offset_m=offset, jaw_axis=jaw_axis)
     chain = load_chain()
     rng = np.random.default_rng(2)
     for q in rng.uniform(chain.lower_rad * 0.8, chain.upper_rad * 0.8, size=(20, 5)):
@@ -75,7 +82,7 @@ def test_hand_posed_like_the_gripper_asks_for_exactly_that_pose(offset: tuple[fl
 
 def test_paper_construction_axes() -> None:
     p = anatomical_hand(0.4)
-    c, R, fallback = hand_frame(p, ALL)
+    c, R, fallback = hand_frame(p, ALL, HandPoseConfig(jaw_axis="thumb_index"))
     assert not fallback
     np.testing.assert_allclose(c, 0.5 * (p[2] + p[5]))
     np.testing.assert_allclose(R[:, 0], (p[5] - p[2]) / np.linalg.norm(p[5] - p[2]))
@@ -83,6 +90,27 @@ def test_paper_construction_axes() -> None:
     assert abs(R[:, 2] @ u) < 1e-12 and R[:, 1] @ u > 0.0  # e2 is d made ⟂ e1, e3 ⟂ d
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
     assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_knuckle_construction_axes() -> None:
+    """The default: the approach ``e2`` is the fingers' direction ``d`` itself, ``e1`` the knuckle line
+    index → little MCP made ⟂ ``d``; without the little MCP the line is thumb → index MCP."""
+    p = anatomical_hand(0.4)
+    c, R, fallback = hand_frame(p, ALL)
+    assert not fallback
+    np.testing.assert_allclose(c, 0.5 * (p[2] + p[5]))
+    u = (p[4] - p[2]) / np.linalg.norm(p[4] - p[2]) + (p[8] - p[5]) / np.linalg.norm(p[8] - p[5])
+    np.testing.assert_allclose(R[:, 1], u / np.linalg.norm(u), atol=1e-12)
+    k = p[17] - p[5]
+    assert abs(R[:, 2] @ k) < 1e-12 and R[:, 0] @ k > 0.0  # e1 in the plane of d and the knuckle line
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    no_pinky = ALL.copy()
+    no_pinky[17] = False
+    _, R_thumb, _ = hand_frame(p, no_pinky)
+    assert abs(R_thumb[:, 2] @ (p[5] - p[2])) < 1e-12 and R_thumb[:, 0] @ (p[5] - p[2]) > 0.0
+    with pytest.raises(ValueError, match="jaw_axis"):
+        HandPoseConfig(jaw_axis="index_thumb")
 
 
 def test_target_is_equivariant_under_rigid_motion() -> None:
@@ -120,26 +148,31 @@ def test_fallbacks_and_rejections() -> None:
         gripper_target_from_landmarks(p[:20], ALL[:20])
 
 
-def test_a_degenerate_frame_takes_the_palm_plane_and_the_paper_setting_drops_it() -> None:
-    """Fingertip directions along the knuckle line (e1 ∥ d): the paper's frame is degenerate; the
-    palm fallback builds d from wrist → index/little MCP midpoint, so e3 ⟂ that and ⟂ e1."""
+@pytest.mark.parametrize("jaw_axis", ["knuckles", "thumb_index"])
+def test_a_degenerate_frame_takes_the_palm_plane_and_the_paper_setting_drops_it(jaw_axis: str) -> None:
+    """Fingertip directions along the jaw line (the knuckles, or the paper's thumb → index MCP): the
+    frame is degenerate; the palm fallback builds d from wrist → index/little MCP midpoint, so e3 ⟂
+    that and ⟂ the jaw line."""
     p = anatomical_hand(0.5)
-    e1 = (p[5] - p[2]) / np.linalg.norm(p[5] - p[2])
+    line = p[17] - p[5] if jaw_axis == "knuckles" else p[5] - p[2]
+    e1 = line / np.linalg.norm(line)
     p[4], p[8] = p[2] + 0.05 * e1, p[5] + 0.06 * e1
-    track = gripper_targets_from_landmarks(p[None], ALL[None])
+    config = HandPoseConfig(jaw_axis=jaw_axis)
+    track = gripper_targets_from_landmarks(p[None], ALL[None], config)
     assert track.valid[0] and track.degenerate[0] and track.path[0] == 3
     d_palm = 0.5 * (p[5] + p[17]) - p[0]
     e3 = track.R_base_hand[0][:, 2]
     assert abs(e3 @ d_palm) < 1e-9 and abs(e3 @ e1) < 1e-9
-    target = gripper_target_from_landmarks(p, ALL)
+    target = gripper_target_from_landmarks(p, ALL, config)
     assert target is not None and target.used_palm_fallback
-    paper = HandPoseConfig(degenerate_fallback="none")
+    paper = HandPoseConfig(degenerate_fallback="none", jaw_axis=jaw_axis)
     assert gripper_target_from_landmarks(p, ALL, paper) is None
     assert gripper_targets_from_landmarks(p[None], ALL[None], paper).path[0] == 0
-    no_pinky = ALL.copy()
-    no_pinky[17] = False
-    assert gripper_target_from_landmarks(p, no_pinky) is None  # the palm plane needs the little MCP
-    regular = gripper_targets_from_landmarks(anatomical_hand(0.5)[None], ALL[None])
+    if jaw_axis == "thumb_index":
+        no_pinky = ALL.copy()
+        no_pinky[17] = False
+        assert gripper_target_from_landmarks(p, no_pinky, config) is None  # the palm needs the little MCP
+    regular = gripper_targets_from_landmarks(anatomical_hand(0.5)[None], ALL[None], config)
     assert regular.path[0] == 1 and not regular.degenerate[0]
     with pytest.raises(ValueError, match="degenerate_fallback"):
         HandPoseConfig(degenerate_fallback="wrist")
