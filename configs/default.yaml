@@ -155,10 +155,13 @@ landmark_smoothing:
 lift:
   # fit (default): MediaPipe's metric hand (world landmarks) fitted to the depth-lifted landmarks
   # (robust similarity, pixel rays for landmarks without usable depth); a landmark whose depth
-  # disagrees with the fitted hand by more than consistency_m (occluded, depth edge, background)
-  # is flagged and takes the hand's depth on its own pixel ray. depth: the paper's per-landmark
-  # deprojection (deproject: section), bit for bit as before; with hand_pose.degenerate_fallback:
-  # none as well, the whole conversion is the paper's.
+  # lies more than consistency_m in front of the fitted hand (occluded) or more than behind_m
+  # behind it (depth edge, background) is flagged and takes the hand's depth on its own pixel ray;
+  # up to behind_m behind it the depth wins (nothing in front of a hand puts its surface farther
+  # away: the detector's shape is wrong there). depth: the paper's per-landmark deprojection
+  # (deproject: section), bit for bit as before; with hand_pose.degenerate_fallback: none as well,
+  # the whole conversion is the paper's.
+  behind_m: 0.05
   completion_sigma_m: 0.02
   consistency_m: 0.015
   iterations: 5

@@ -45,6 +45,11 @@ class LiftConfig:
     """Per-landmark skin → joint-centre distance along the viewing ray (21 values, m)."""
     consistency_m: float = 0.015
     """A landmark's measured depth (+ offset) within this of the fitted hand counts as consistent."""
+    behind_m: float = 0.05
+    """A measured depth up to this far *behind* the fitted hand counts as consistent too: nothing in
+    front of the hand can put its surface farther away, so such a residual is the detector's shape
+    error (MediaPipe's thumb is often 1–4 cm short), not an occlusion; the background seen past a
+    depth edge lies farther. Set it to ``consistency_m`` for a symmetric test."""
     robust_m: float = 0.03
     """Tukey scale of the fit: a landmark this far (3-D) from the fitted hand has no weight."""
     ray_weight: float = 0.3
@@ -64,6 +69,10 @@ class LiftConfig:
     def __post_init__(self) -> None:
         if self.method not in ("fit", "depth"):
             raise ValueError(f"LiftConfig.method must be 'fit' or 'depth', got {self.method!r}")
+        if not self.behind_m >= self.consistency_m:
+            raise ValueError(
+                f"LiftConfig.behind_m ({self.behind_m}) must be at least consistency_m ({self.consistency_m})"
+            )
         offsets = self.surface_offset_m
         if len(offsets) != NUM_LANDMARKS or any(not 0.0 <= r < 0.05 for r in offsets):
             raise ValueError(

@@ -8,7 +8,8 @@ skin → joint-centre offset and ``W`` the detector's shape (MediaPipe world lan
 2. a similarity ``F = s·R·W + t`` fitted to the ``Q_i`` by iteratively reweighted Umeyama
    (Tukey weights, scale ``robust_m``), each landmark also pulled onto its own pixel ray with
    weight ``ray_weight`` (so a landmark without usable depth still constrains the rotation);
-3. residual ``ρ_i = Q_i,z − F_i,z``; consistent where ``|ρ_i| < consistency_m``;
+3. residual ``ρ_i = Q_i,z − F_i,z``; consistent where ``−consistency_m < ρ_i < behind_m`` (a
+   surface behind the fitted hand cannot be an occluder: the shape is wrong there, not the depth);
 4. a consistent landmark keeps ``Q_i``; an inconsistent one lies on its pixel ray at the depth
    ``F_i,z`` plus the Gaussian-weighted mean residual of the consistent landmarks near it in the
    shape (the local depth correction of the shape's errors).
@@ -118,7 +119,8 @@ def fit_hands(
         s, R, t = _umeyama(W, target, np.maximum(tukey, config.ray_weight) + 1e-9)
     F = _apply(s, R, t, W)
     residual = np.where(has_depth, zc - F[..., 2], np.nan)
-    consistent = has_depth & (np.abs(np.nan_to_num(residual, nan=np.inf)) < config.consistency_m)
+    rho = np.nan_to_num(residual, nan=np.inf)
+    consistent = has_depth & (rho > -config.consistency_m) & (rho < config.behind_m)
 
     # Local correction of the shape's depth error from the consistent landmarks near each landmark.
     sq = np.einsum("bnk,bnk->bn", W, W)

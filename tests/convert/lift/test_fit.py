@@ -11,6 +11,7 @@ import pytest
 
 from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, sample_depth
 from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus, fit_hands
+from lerobot_handshadow.convert.lift.config_lift import SURFACE_OFFSET_M
 from lerobot_handshadow.convert.sample.builtin import (
     SampleConfig,
     render_sample_frames,
@@ -18,7 +19,8 @@ from lerobot_handshadow.convert.sample.builtin import (
     sample_truth,
 )
 from lerobot_handshadow.convert.sample.hand_render import Box, HandRenderer
-from lerobot_handshadow.types import RigidTransform
+from lerobot_handshadow.convert.sample.synthetic_hand import anatomical_hand
+from lerobot_handshadow.types import Intrinsics, RigidTransform
 
 INDEX_TIP = 8
 
@@ -118,3 +120,25 @@ def test_no_depth_implausible_size_and_missing_shape_are_told_apart(rendered) ->
 def test_config_errors_name_the_key(field: str, value: object, words: str) -> None:
     with pytest.raises(ValueError, match=words):
         LiftConfig(**{field: value})
+
+
+def test_depth_behind_the_fitted_hand_is_the_shape_s_error_in_front_an_occluder() -> None:
+    """The thumb tip's measured depth against an exact shape shifted 3 cm: 3 cm *behind* the fitted
+    hand is kept (the shape is short there, as MediaPipe's thumb often is: 40 mm thumb tip → index
+    MCP against 76 mm on the built-in sample), 3 cm in front (an occluder) and 10 cm behind (the
+    table past a depth edge) are flagged. ``behind_m = consistency_m`` makes the test symmetric."""
+    intr = Intrinsics(width=640, height=480, fx=615.0, fy=615.0, cx=319.5, cy=239.5)
+    p_cam = anatomical_hand(0.5) @ _rotation(np.random.default_rng(3)).T + np.array([0.0, 0.0, 0.45])
+    uv = p_cam[:, :2] / p_cam[:, 2:] * 615.0 + np.array([319.5, 239.5])
+    skin_z = p_cam[:, 2] - np.asarray(SURFACE_OFFSET_M)  # along the optical axis ≈ along the ray here
+    shape = p_cam - p_cam.mean(axis=0)
+    cases = {0.03: True, -0.03: False, 0.10: False}
+    z = np.tile(skin_z, (len(cases), 1))
+    z[:, 4] += list(cases)
+    fitted = fit_hands(np.tile(uv, (3, 1, 1)), np.tile(shape, (3, 1, 1)), z, intr, LiftConfig())
+    assert (fitted.status == LiftStatus.OK).all()
+    assert list(fitted.consistent[:, 4]) == list(cases.values())
+    symmetric = fit_hands(uv[None], shape[None], z[:1], intr, LiftConfig(behind_m=LiftConfig().consistency_m))
+    assert not symmetric.consistent[0, 4]
+    with pytest.raises(ValueError, match="behind_m"):
+        LiftConfig(behind_m=0.01)
