@@ -15,8 +15,9 @@
 
     .venv/bin/python benchmarks/lifting.py [--sample-s 10] [--hard | --hard-only]
 
-``--hard`` adds rendered cases (distance, palm / back / side to the camera, fingers at the camera,
-both camera presets), each a short rendered recording with its truth.
+``--hard`` adds rendered cases (distance, palm / back / side to the camera, the thumb behind the
+index, fingers at the camera, both camera presets; the block is held mid-way, covering fingers),
+each a short rendered recording with its truth.
 """
 
 from __future__ import annotations
@@ -238,7 +239,12 @@ def _camera_moved(distance_m: float) -> CameraPoseConfig:
 
 
 def _rolled(delta_rad: float) -> tuple[Waypoint, ...]:
-    return tuple(dataclasses.replace(w, q_rad=(*w.q_rad[:4], w.q_rad[4] + delta_rad))
+    """The sample's waypoints with the wrist roll turned by ``delta_rad``, wrapped into (−π, π] (the
+    same tool pose, inside the joint's range)."""
+    def wrap(q: float) -> float:
+        return float(np.pi - (np.pi - q) % (2 * np.pi))
+
+    return tuple(dataclasses.replace(w, q_rad=(*w.q_rad[:4], wrap(w.q_rad[4] + delta_rad)))
                  for w in DEFAULT_WAYPOINTS)
 
 
@@ -246,6 +252,10 @@ HARD_CASES: dict[str, dict] = {
     "back to camera, 0.5 m (default)": {},
     "palm to camera": {"waypoints": _rolled(np.pi)},
     "side to camera": {"waypoints": _rolled(np.pi / 2)},
+    "side to camera, thumb behind the index": {"waypoints": _rolled(-np.pi / 2)},
+    "fingers at the camera (camera in front)": {
+        "camera": CameraPoseConfig(preset=None, position_m=(0.75, 0.05, 0.35), look_at_m=(0.3, 0.12, 0.1))
+    },
     "near, ≈ 0.3 m": {"camera": _camera_moved(0.2)},
     "far, ≈ 0.8 m": {"camera": _camera_moved(-0.3)},
     "example_lookat camera": {"camera": CameraPoseConfig(preset="example_lookat")},

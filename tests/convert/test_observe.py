@@ -14,7 +14,7 @@ from lerobot_handshadow.convert.observe import ObserveConfig, observe_hand
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
 
 
-def _observe(converted_dataset, workers: int, align_batch_frames: int = 8, on_frame=None):
+def _observe(converted_dataset, workers: int, align_batch_frames: int = 8, on_frame=None, lift=None):
     config = ObserveConfig(
         detect_workers=workers, chunk_frames=7, warmup_frames=2, align_batch_frames=align_batch_frames
     )
@@ -29,6 +29,7 @@ def _observe(converted_dataset, workers: int, align_batch_frames: int = 8, on_fr
             progress=False,
             config=config,
             on_frame=on_frame,
+            lift=lift,
         )
 
 
@@ -49,8 +50,9 @@ def test_parallel_detectors_give_the_sequential_result_in_order(converted_datase
 
 
 def test_window_alignment_deprojects_like_the_full_frame(converted_dataset) -> None:
-    """Pass 1 aligns depth only in the landmark windows; the 3-D landmarks equal a full-frame run's."""
-    obs = _observe(converted_dataset, 1)
+    """Pass 1 aligns depth only in the landmark windows; the 3-D landmarks equal a full-frame run's
+    (the paper's deprojection, which reads exactly those windows)."""
+    obs = _observe(converted_dataset, 1, lift=LiftConfig(method="depth"))
     with open_recording(converted_dataset.bag) as recording:
         aligner, intr = recording.aligner, recording.color_intrinsics
         checked = 0
@@ -79,15 +81,16 @@ def test_frames_aligned_in_batches_give_the_frame_by_frame_result_and_callbacks_
     assert calls == [(k, bool(ok)) for k, ok in enumerate(one.hand_accepted)]
 
 
-def _with_world_landmarks(converted_dataset, path):
-    """The fixture's replay file with each hand's true shape as its metric hand (centred, turned)."""
+def _with_world_landmarks(converted_dataset, path, turned: bool = True):
+    """The fixture's replay file with each hand's true shape, centred and turned 0.4 rad, as its
+    metric hand (``turned=False``: without a metric hand, as a detector that gives none)."""
     t_s, frames = load_detections(converted_dataset.landmarks)
     truth = converted_dataset.truth
     c, s = np.cos(0.4), np.sin(0.4)
     turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     out = []
     for k, hands in enumerate(frames):
-        shape = (truth.p_cam_m[k] - truth.p_cam_m[k].mean(axis=0)) @ turn.T
+        shape = (truth.p_cam_m[k] - truth.p_cam_m[k].mean(axis=0)) @ turn.T if turned else None
         out.append([dataclasses.replace(h, p_world_m=shape) for h in hands])
     return save_detections(path, t_s, out)
 
@@ -102,10 +105,11 @@ def test_lift_depth_is_the_paper_path_whatever_the_detector_gives(converted_data
     """``lift.method: depth`` ignores the metric hand: bit for bit the per-landmark deprojection of
     a landmark file without one (which the default ``fit`` also falls back to)."""
     world = _with_world_landmarks(converted_dataset, tmp_path / "world.npz")
+    shapeless = _with_world_landmarks(converted_dataset, tmp_path / "shapeless.npz", turned=False)
     bag, fps = converted_dataset.bag, converted_dataset.fps
     depth = _observe_with(bag, world, fps, LiftConfig(method="depth"))
-    plain = _observe_with(bag, converted_dataset.landmarks, fps, LiftConfig(method="depth"))
-    fallback = _observe_with(bag, converted_dataset.landmarks, fps, LiftConfig())
+    plain = _observe_with(bag, shapeless, fps, LiftConfig(method="depth"))
+    fallback = _observe_with(bag, shapeless, fps, LiftConfig())
     for name in ("p_cam_m", "landmark_valid", "hand_accepted", "uv_px", "detected"):
         np.testing.assert_array_equal(getattr(depth, name), getattr(plain, name), err_msg=name)
         np.testing.assert_array_equal(getattr(fallback, name), getattr(plain, name), err_msg=name)
@@ -114,12 +118,12 @@ def test_lift_depth_is_the_paper_path_whatever_the_detector_gives(converted_data
 
 
 def test_lift_fit_in_pass_one_places_the_shape_on_the_depth(converted_dataset, tmp_path) -> None:
-    """The fixture's depth is each landmark's own centre depth on a disc (no skin), so with zero
-    surface offsets the fit must reproduce the truth closely: measured median 0.3 mm (bound 2 mm);
-    every landmark consistent, every detected frame accepted, the frames without a hand NO_HAND."""
+    """The fixture's depth is the skin over each landmark (its centre depth less the default surface
+    offsets) on a disc, so the default fit must reproduce the truth closely: measured median
+    0.31 mm (bound 2 mm), 99.4 % of landmarks consistent, every detected frame accepted, the frames
+    without a hand NO_HAND."""
     world = _with_world_landmarks(converted_dataset, tmp_path / "world.json")
-    obs = _observe_with(converted_dataset.bag, world, converted_dataset.fps,
-                        LiftConfig(surface_offset_m=(0.0,) * 21))
+    obs = _observe_with(converted_dataset.bag, world, converted_dataset.fps, LiftConfig())
     det = obs.detected
     assert obs.hand_accepted[det].all() and (obs.lift_status[det] == LiftStatus.OK).all()
     assert (obs.lift_status[~det] == LiftStatus.NO_HAND).all() and not obs.any_detection[~det].any()
