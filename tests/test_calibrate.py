@@ -74,9 +74,10 @@ def test_board_pdf_page_is_the_paper(tmp_path: Path) -> None:
 
 
 def test_static_calibration_recovers_the_camera_pose(board_bag, tmp_path: Path) -> None:
-    """Robust mean over the 8 of 9 frames that show the board: measured 0.31 mm, 0.03° from the
-    renderer's pose (spread 0.28 mm, 0.03°); bounds 0.7 mm, 0.07° (the issue asks 3 mm / 0.3°).
-    The YAML is a camera preset the converter reads."""
+    """Robust mean over the frames that show the board (the hand covers part of it): measured
+    0.21 mm, 0.017° from the renderer's pose over 8 frames with OpenCV 4.13, 0.73 mm, 0.065° over 7
+    with OpenCV 4.14 (whose ArUco detector drops the most covered view); bounds 1.5 mm, 0.13° (≈ 2×
+    the worse; the issue asks 3 mm / 0.3°). The YAML is a camera preset the converter reads."""
     bag, truth = board_bag
     out = tmp_path / "my_camera.yaml"
     result = _run("--bag", str(bag), "--out", str(out))
@@ -86,7 +87,7 @@ def test_static_calibration_recovers_the_camera_pose(board_bag, tmp_path: Path) 
     dt_mm = np.linalg.norm(T[:3, 3] - truth.T_base_cam[:3, 3]) * 1e3
     cos = (np.trace(T[:3, :3].T @ truth.T_base_cam[:3, :3]) - 1.0) / 2.0
     dr_deg = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-    assert dt_mm < 0.7 and dr_deg < 0.07, (dt_mm, dr_deg)
+    assert dt_mm < 1.5 and dr_deg < 0.13, (dt_mm, dr_deg)
 
 
 def test_recording_without_the_board_is_refused_by_name(tmp_path: Path) -> None:
