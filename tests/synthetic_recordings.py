@@ -62,6 +62,15 @@ def hand_depth_m(table_m: np.ndarray, uv_px: np.ndarray, z_m: np.ndarray, radius
     return depth
 
 
+def perfect_detection(truth: SampleTruth, k: int) -> HandDetection:
+    """Frame ``k``'s hand as a perfect detector gives it: the true pixels and, as MediaPipe's metric
+    hand ("world landmarks"), the camera-frame landmarks about their mean."""
+    world_m = truth.p_cam_m[k] - truth.p_cam_m[k].mean(axis=0)
+    return HandDetection(
+        uv_px=truth.uv_px[k], presence=np.ones(21), handedness="Right", score=1.0, p_world_m=world_m
+    )
+
+
 def write_ground_truth_recording(
     bag: Path, landmarks: Path, config: SampleConfig, drop_frames: tuple[int, ...] = ()
 ) -> SampleTruth:
@@ -82,10 +91,6 @@ def write_ground_truth_recording(
             depth = hand_depth_m(table, truth.uv_px[k], skin_z_m, DISC_RADIUS_PX)
             writer.add_depth(float(t_s), np.rint(depth / config.depth_units_m).astype(np.uint16))
             writer.add_color(float(t_s), backdrop)
-            world_m = truth.p_cam_m[k] - truth.p_cam_m[k].mean(axis=0)
-            hand = HandDetection(
-                uv_px=truth.uv_px[k], presence=np.ones(21), handedness="Right", score=1.0, p_world_m=world_m
-            )
-            detections.append([] if k in drop_frames else [hand])
+            detections.append([] if k in drop_frames else [perfect_detection(truth, k)])
     save_detections(landmarks, truth.t_s, detections)
     return truth

@@ -185,11 +185,9 @@ def hand_frames(
     valid = valid & np.isfinite(p_m).all(axis=2)
     p2, p5 = p_m[:, THUMB_MCP], p_m[:, INDEX_MCP]
     c = 0.5 * (p2 + p5)
-    _, width = _unit(p5 - p2)
+    line, width = _unit(p5 - p2)
     if config.jaw_axis == "knuckles":
-        line, _ = _unit(np.where(valid[:, PINKY_MCP, None], p_m[:, PINKY_MCP] - p5, p5 - p2))
-    else:
-        line, _ = _unit(p5 - p2)
+        line = np.where(valid[:, PINKY_MCP, None], _unit(p_m[:, PINKY_MCP] - p5)[0], line)
     tips = valid[:, THUMB_TIP] & valid[:, INDEX_TIP]
     u_thumb, _ = _unit(p_m[:, THUMB_TIP] - p2)
     u_index, _ = _unit(p_m[:, INDEX_TIP] - p5)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic_recordings import perfect_detection
 
 from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig
 from lerobot_handshadow.convert.camera_pose.marker import MarkerConfig
@@ -34,7 +35,6 @@ from lerobot_handshadow.convert.sample.builtin import (
     write_sample_recording,
 )
 from lerobot_handshadow.robot.kinematics import load_chain
-from lerobot_handshadow.types import HandDetection
 
 REACH = tuple(
     dataclasses.replace(w, t_frac=t) for w, t in zip(DEFAULT_WAYPOINTS[:2], (0.0, 1.0), strict=True)
@@ -56,15 +56,7 @@ def _recording(folder: Path, name: str, head_motion: HeadMotionConfig | None):
     )
     truth = write_sample_recording(bag, config)
     landmarks = folder / f"{name}.landmarks.npz"
-    shapes = truth.p_cam_m - truth.p_cam_m.mean(axis=1, keepdims=True)  # a perfect detector's metric hand
-    save_detections(
-        landmarks,
-        truth.t_s,
-        [
-            [HandDetection(uv, np.ones(21), "Right", 1.0, p_world_m=w)]
-            for uv, w in zip(truth.uv_px, shapes, strict=True)
-        ],
-    )
+    save_detections(landmarks, truth.t_s, [[perfect_detection(truth, k)] for k in range(len(truth.t_s))])
     return bag, landmarks, truth
 
 
