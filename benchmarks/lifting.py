@@ -8,7 +8,8 @@
    ``lift.method: depth`` + ``hand_pose.degenerate_fallback: none``): commanded arm joints, tool point
    and tool orientation against the truth (median over the kept frames).
    2b: the same with MediaPipe's pixels or shape replaced by the truth (landmark files), to tell
-   the fit's own error from the detector's.
+   the fit's own error from the detector's. 2c: ``hand_pose.thumb_base`` ``mcp`` (the paper) against
+   ``cmc`` (default), each on a sample posed by it.
 3. **Real hand video** with constant-plane depth (``bench_common.video_bag``): valid-target rate,
    frames by reason, target paths, bone-length CV.
 4. **Cost** of the fit (ms/frame in batches of ``ObserveConfig.align_batch_frames``).
@@ -49,6 +50,7 @@ from lerobot_handshadow.convert.lift import LiftConfig, fit_hands
 from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
 from lerobot_handshadow.convert.quality import evaluate_episode, rotation_angle_rad
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
+from lerobot_handshadow.convert.retarget.hand_pose import HandPoseConfig
 from lerobot_handshadow.convert.retarget.trajectory import FRAME_REASONS, Trajectory
 from lerobot_handshadow.convert.sample.builtin import (
     DEFAULT_WAYPOINTS,
@@ -57,6 +59,7 @@ from lerobot_handshadow.convert.sample.builtin import (
     Waypoint,
     truth_path,
 )
+from lerobot_handshadow.convert.sample.synthetic_hand import SyntheticHandConfig
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import MOTORS
 from lerobot_handshadow.types import HandDetection
@@ -162,6 +165,10 @@ def end_to_end(traj: Trajectory, truth: SampleTruth) -> dict[str, str]:
     out["tool point (mm)"] = f"{np.median(pos):.1f} / {np.percentile(pos, 90):.1f}"
     out["tool orientation (deg)"] = f"{np.median(rot):.1f} / {np.percentile(rot, 90):.1f}"
     tv = traj.target_valid[:n]
+    both = tv & traj.keep[:n]
+    z_target, z_true = traj.target_pose_base[:n][both][:, :3, 2], truth.T_base_tool[:n][both][:, :3, 2]
+    approach = np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", z_target, z_true), -1.0, 1.0)))
+    out["target approach (deg)"] = f"{np.median(approach):.1f} / {np.percentile(approach, 90):.1f}"
     err3 = np.linalg.norm(traj.p_cam_m[:n] - truth.p_cam_m[:n], axis=2) * 1e3
     for name in ("thumb tip", "index tip", "wrist"):
         e = err3[:, GROUPS[name]]
@@ -192,6 +199,20 @@ def error_sources(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
             traj = retarget_recording(rec, new_config(), rec.color_fps, load_chain(), ReplayDetector(path),
                                       progress=False)
         out[name] = end_to_end(traj, truth)
+    return out
+
+
+def thumb_bases(duration_s: float) -> dict[str, dict[str, str]]:
+    """End to end (new lifting) with each ``hand_pose.thumb_base``, each on a sample whose hands are
+    posed by that convention (so its truth is that convention's)."""
+    out = {}
+    for base in ("mcp", "cmc"):
+        hand_pose = HandPoseConfig(thumb_base=base)
+        sample = SampleConfig(duration_s=duration_s, hand=SyntheticHandConfig(hand_pose=hand_pose))
+        bag = rendered_bag(f"sample_{duration_s:g}s", sample)
+        config = new_config()
+        config.hand_pose = hand_pose
+        out[f"thumb_base: {base}"] = end_to_end(convert(bag, config)[0], SampleTruth.load(truth_path(bag)))
     return out
 
 
@@ -325,6 +346,9 @@ def main() -> None:
     print("\n### 2b. Where the error comes from: new lifting end to end with pixels / shape from the truth\n")
     out["error_sources"] = error_sources(bag, truth)
     print(table(out["error_sources"]))
+    print("\n### 2c. The thumb's direction from its MCP (the paper) or its CMC (default), new lifting\n")
+    out["thumb_base"] = thumb_bases(args.sample_s)
+    print(table(out["thumb_base"]))
     print("\n### 3. Real hand video, constant-plane depth\n")
     vbag = video_bag()
     out["video"] = {name: video_metrics(*convert(vbag, cfg()))

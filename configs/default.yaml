@@ -100,6 +100,9 @@ hand_pose:
   jaw_axis: knuckles
   min_mcp_distance_m: 0.01
   min_sin_angle: 0.05
+  # cmc: the thumb's direction runs from its CMC (landmark 1) to the tip, the whole thumb; its MCP
+  # (2), often hidden under the palm, then tilts the approach less. mcp: the paper's MCP → tip.
+  thumb_base: cmc
   thumb_jaw: moving
   tool_offset_m:
   - 0.0

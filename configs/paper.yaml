@@ -2,7 +2,8 @@
 # landmarks (α = 0.8, here applied to the 3-D landmarks) and of the joints (α_IK = 0.5), depth
 # from a single pixel, no gap bridging, the MCP midpoint itself as the tool point, and the
 # paper's [-100, 100] action range. Everything else keeps our defaults (consistent frames, the
-# knuckle-line jaw axis, limits inside the IK, ...), which is what fixes the paper's 36 mm / 163° IK error.
+# knuckle-line jaw axis, the thumb's direction from its CMC, limits inside the IK, ...), which is
+# what fixes the paper's 36 mm / 163° IK error.
 landmark_smoothing:
   method: ema
   ema_alpha: 0.8

@@ -91,6 +91,18 @@ MUTATIONS = (
         (CONVENTIONS,),
     ),
     Mutation(
+        "thumb-base-mcp",
+        "the thumb's direction starts at its MCP whatever thumb_base says (the default is the CMC)",
+        (
+            (
+                f"{PKG}/convert/retarget/hand_pose.py",
+                'thumb_base = THUMB_CMC if config.thumb_base == "cmc" else THUMB_MCP',
+                "thumb_base = THUMB_MCP",
+            ),
+        ),
+        ("tests/convert/retarget/test_hand_pose.py",),
+    ),
+    Mutation(
         "gripper-reversed",
         "gripper 0–100 reversed (100 = closed)",
         (

@@ -2,9 +2,21 @@
 
 Hand frame ``[e1 e2 e3]`` from landmarks in any frame (here the base frame, m), with the centre
 ``c`` = midpoint of thumb MCP (2) and index MCP (5) and the finger direction
-``d = norm(u_thumb + u_index)``, unit vectors MCP → tip (2→4, 5→8); when a tip is missing
-``d = norm(c − wrist)`` (REFERENCE §1 step 4). ``e1`` is the jaw-opening direction (thumb → index
-side), ``e2`` the approach, ``e3 = e1 × e2``. ``jaw_axis`` chooses ``e1``:
+``d = norm(u_thumb + u_index)``, unit vectors along the thumb and the index finger (MCP → tip, 5→8);
+when a tip is missing ``d = norm(c − wrist)`` (REFERENCE §1 step 4). ``thumb_base`` chooses where
+``u_thumb`` starts:
+
+* ``cmc`` (default): the whole thumb, CMC (1) → tip (4), a baseline ≈ 1.6× longer than the
+  phalanges'. A thumb MCP pixel error then tilts ``d`` less, and the MCP is the thumb landmark
+  hidden most often: under the palm whenever the camera sees the back of the hand. On the built-in
+  sample (stand camera, back of the hand) the approach of MediaPipe's lifted hand is 2.6° median
+  from the truth, against 6.0° with the MCP base (``benchmarks/lifting.py``, each on a sample posed
+  by it); on MediaPipe's world landmarks of the real hand video its frame-to-frame jitter is 1.10°
+  against 1.20°.
+* ``mcp``: the paper's phalanges, MCP (2) → tip (4).
+
+``e1`` is the jaw-opening direction (thumb → index side), ``e2`` the approach, ``e3 = e1 × e2``.
+``jaw_axis`` chooses ``e1``:
 
 * ``knuckles`` (default): the knuckle line, index MCP (5) → little-finger MCP (17), made ⟂ ``d``;
   ``e2 = d``. The knuckles run across the palm, so the roll follows the palm (the forearm's
@@ -51,11 +63,12 @@ import numpy as np
 
 from lerobot_handshadow.types import NUM_LANDMARKS
 
-WRIST, THUMB_MCP, THUMB_TIP, INDEX_MCP, INDEX_TIP, PINKY_MCP = 0, 2, 4, 5, 8, 17
+WRIST, THUMB_CMC, THUMB_MCP, THUMB_TIP, INDEX_MCP, INDEX_TIP, PINKY_MCP = 0, 1, 2, 4, 5, 8, 17
 PATH_NONE, PATH_TIPS, PATH_WRIST, PATH_PALM = 0, 1, 2, 3
 TARGET_PATHS = ("none", "tips", "wrist", "palm")
-"""How a frame's ``d`` was built, by ``TargetTrack.path`` value: no target; the paper's MCP → tip
-directions; its wrist → MCP-midpoint fallback (a tip missing); the palm-plane fallback (degenerate)."""
+"""How a frame's ``d`` was built, by ``TargetTrack.path`` value: no target; the thumb's and the
+index's directions to their tips; the wrist → MCP-midpoint fallback (a tip missing); the palm-plane
+fallback (degenerate)."""
 
 R_HAND_TOOL = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 """Columns: the tool axes x, y, z expressed in the hand frame [e1 e2 e3] (x = e1, y = −e3, z = e2)."""
@@ -77,6 +90,9 @@ class HandPoseConfig:
     jaw_axis: Literal["knuckles", "thumb_index"] = "knuckles"
     """``e1``: the knuckle line (index → little-finger MCP) made ⟂ the finger direction, or the
     paper's thumb MCP → index MCP (see the module docstring)."""
+    thumb_base: Literal["cmc", "mcp"] = "cmc"
+    """Where ``u_thumb`` starts: the thumb's CMC (1), the whole thumb, or the paper's MCP (2), its
+    phalanges only (see the module docstring)."""
     min_mcp_distance_m: float = 0.01
     """Thumb/index MCPs closer than this give no target (degenerate detection)."""
     min_sin_angle: float = 0.05
@@ -92,6 +108,8 @@ class HandPoseConfig:
                 f"HandPoseConfig.degenerate_fallback must be 'palm' or 'none', got "
                 f"{self.degenerate_fallback!r}"
             )
+        if self.thumb_base not in ("cmc", "mcp"):
+            raise ValueError(f"HandPoseConfig.thumb_base must be 'cmc' or 'mcp', got {self.thumb_base!r}")
         if self.jaw_axis not in ("knuckles", "thumb_index"):
             raise ValueError(
                 f"HandPoseConfig.jaw_axis must be 'knuckles' or 'thumb_index', got {self.jaw_axis!r}"
@@ -188,8 +206,9 @@ def hand_frames(
     line, width = _unit(p5 - p2)
     if config.jaw_axis == "knuckles":
         line = np.where(valid[:, PINKY_MCP, None], _unit(p_m[:, PINKY_MCP] - p5)[0], line)
-    tips = valid[:, THUMB_TIP] & valid[:, INDEX_TIP]
-    u_thumb, _ = _unit(p_m[:, THUMB_TIP] - p2)
+    thumb_base = THUMB_CMC if config.thumb_base == "cmc" else THUMB_MCP
+    tips = valid[:, THUMB_TIP] & valid[:, INDEX_TIP] & valid[:, thumb_base]
+    u_thumb, _ = _unit(p_m[:, THUMB_TIP] - p_m[:, thumb_base])
     u_index, _ = _unit(p_m[:, INDEX_TIP] - p5)
     d_tips, _ = _unit(u_thumb + u_index)
     d_wrist, _ = _unit(c - p_m[:, WRIST])

@@ -335,5 +335,5 @@ def test_thumbs_up_handshake_asks_for_wrist_roll_zero(urdf: Urdf, thumbs_up: tup
     roll_deg, residual_deg = wrist_roll_for(urdf, target.T_base_tool[:3, :3])
     assert residual_deg < 3.0
     assert abs(roll_deg) < 20.0, f"roll {roll_deg:.1f}°"
-    paper = gripper_target_from_landmarks(p, ALL, HandPoseConfig(jaw_axis="thumb_index"))
+    paper = gripper_target_from_landmarks(p, ALL, HandPoseConfig(jaw_axis="thumb_index", thumb_base="mcp"))
     assert abs(wrist_roll_for(urdf, paper.T_base_tool[:3, :3])[0]) > 60.0  # the paper's axis: far off

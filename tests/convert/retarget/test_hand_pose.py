@@ -54,6 +54,7 @@ def _hand_posed_like_gripper(q_rad: np.ndarray, config: HandPoseConfig) -> tuple
     p[4] = p[2] + 0.06 * approach - 0.01 * side  # fingertips forward, slightly towards each other
     p[8] = p[5] + 0.07 * approach + 0.07 / 6 * side  # (the same angle to the approach as the thumb)
     p[3], p[7] = 0.5 * (p[2] + p[4]), 0.5 * (p[5] + p[8])
+    p[1] = p[2] - 0.03 * (p[4] - p[2]) / np.linalg.norm(p[4] - p[2])  # CMC in line with the thumb
     for k, mcp in enumerate((9, 13, 17)):  # the other knuckles beyond the index, nearer the wrist
         p[mcp] = p[5] - 0.019 * (k + 1) * side - 0.005 * (k + 1) * approach
     p[0] = c - 0.08 * approach + 0.01 * normal
@@ -82,7 +83,7 @@ def test_hand_posed_like_the_gripper_asks_for_exactly_that_pose(
 
 def test_paper_construction_axes() -> None:
     p = anatomical_hand(0.4)
-    c, R, fallback = hand_frame(p, ALL, HandPoseConfig(jaw_axis="thumb_index"))
+    c, R, fallback = hand_frame(p, ALL, HandPoseConfig(jaw_axis="thumb_index", thumb_base="mcp"))
     assert not fallback
     np.testing.assert_allclose(c, 0.5 * (p[2] + p[5]))
     np.testing.assert_allclose(R[:, 0], (p[5] - p[2]) / np.linalg.norm(p[5] - p[2]))
@@ -93,14 +94,24 @@ def test_paper_construction_axes() -> None:
 
 
 def test_knuckle_construction_axes() -> None:
-    """The default: the approach ``e2`` is the fingers' direction ``d`` itself, ``e1`` the knuckle line
-    index → little MCP made ⟂ ``d``; without the little MCP the line is thumb → index MCP."""
+    """The default: the approach ``e2`` is the fingers' direction ``d`` itself (thumb CMC → tip plus
+    index MCP → tip), ``e1`` the knuckle line index → little MCP made ⟂ ``d``; without the little MCP
+    the line is thumb → index MCP. ``thumb_base: mcp`` starts the thumb at its MCP (the paper)."""
     p = anatomical_hand(0.4)
     c, R, fallback = hand_frame(p, ALL)
     assert not fallback
     np.testing.assert_allclose(c, 0.5 * (p[2] + p[5]))
-    u = (p[4] - p[2]) / np.linalg.norm(p[4] - p[2]) + (p[8] - p[5]) / np.linalg.norm(p[8] - p[5])
-    np.testing.assert_allclose(R[:, 1], u / np.linalg.norm(u), atol=1e-12)
+    paper_thumb = HandPoseConfig(thumb_base="mcp")
+    u_index = (p[8] - p[5]) / np.linalg.norm(p[8] - p[5])
+    approach = {}
+    for base, config in ((1, HandPoseConfig()), (2, paper_thumb)):
+        u = (p[4] - p[base]) / np.linalg.norm(p[4] - p[base]) + u_index
+        approach[base] = hand_frame(p, ALL, config)[1][:, 1]
+        np.testing.assert_allclose(approach[base], u / np.linalg.norm(u), atol=1e-12)
+    assert np.degrees(np.arccos(approach[1] @ approach[2])) > 1.0  # the two bases differ on this hand
+    no_cmc = ALL.copy()
+    no_cmc[1] = False
+    assert hand_frame(p, no_cmc)[2] and not hand_frame(p, no_cmc, paper_thumb)[2]  # no CMC: wrist fallback
     k = p[17] - p[5]
     assert abs(R[:, 2] @ k) < 1e-12 and R[:, 0] @ k > 0.0  # e1 in the plane of d and the knuckle line
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
@@ -111,6 +122,8 @@ def test_knuckle_construction_axes() -> None:
     assert abs(R_thumb[:, 2] @ (p[5] - p[2])) < 1e-12 and R_thumb[:, 0] @ (p[5] - p[2]) > 0.0
     with pytest.raises(ValueError, match="jaw_axis"):
         HandPoseConfig(jaw_axis="index_thumb")
+    with pytest.raises(ValueError, match="thumb_base"):
+        HandPoseConfig(thumb_base="ip")
 
 
 def test_target_is_equivariant_under_rigid_motion() -> None:
@@ -156,7 +169,7 @@ def test_a_degenerate_frame_takes_the_palm_plane_and_the_paper_setting_drops_it(
     p = anatomical_hand(0.5)
     line = p[17] - p[5] if jaw_axis == "knuckles" else p[5] - p[2]
     e1 = line / np.linalg.norm(line)
-    p[4], p[8] = p[2] + 0.05 * e1, p[5] + 0.06 * e1
+    p[4], p[8] = p[1] + 0.07 * e1, p[5] + 0.06 * e1  # from the thumb CMC, the default thumb base
     config = HandPoseConfig(jaw_axis=jaw_axis)
     track = gripper_targets_from_landmarks(p[None], ALL[None], config)
     assert track.valid[0] and track.degenerate[0] and track.path[0] == 3
