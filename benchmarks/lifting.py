@@ -11,8 +11,10 @@
    the fit's own error from the detector's. 2c: ``hand_pose.thumb_base`` ``mcp`` (the paper) against
    ``cmc`` (default), each on a sample posed by it.
 3. **Real hand video** with constant-plane depth (``bench_common.video_bag``): valid-target rate,
-   frames by reason, target paths, bone-length CV.
-4. **Cost** of the fit (ms/frame in batches of ``ObserveConfig.align_batch_frames``).
+   frames by reason, target paths, bone-length CV, the target approach's change per frame (also
+   with the paper's thumb direction).
+4. **Cost** of the lift stage's own work: the bone samples' depth and the fit (CPU ms/frame in
+   batches of ``ObserveConfig.align_batch_frames``).
 
     .venv/bin/python benchmarks/lifting.py [--sample-s 10] [--hard | --hard-only]
 
@@ -47,6 +49,8 @@ from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deprojec
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector, save_detections
 from lerobot_handshadow.convert.lift import LiftConfig, fit_hands
+from lerobot_handshadow.convert.lift.bones import bone_sample_pixels
+from lerobot_handshadow.convert.lift.hands import bone_depths
 from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
 from lerobot_handshadow.convert.quality import evaluate_episode, rotation_angle_rad
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
@@ -81,6 +85,23 @@ def new_config() -> ConvertConfig:
     return ConvertConfig()
 
 
+BONE_LIFT = LiftConfig(bone_samples=3)
+"""The default lift with depth sampled along the bones (``lift.bone_samples``, off by default)."""
+
+
+def bone_samples_config() -> ConvertConfig:
+    config = new_config()
+    config.lift = BONE_LIFT
+    return config
+
+
+def paper_thumb_config() -> ConvertConfig:
+    """The default with the paper's thumb direction (MCP → tip)."""
+    config = new_config()
+    config.hand_pose = dataclasses.replace(config.hand_pose, thumb_base="mcp")
+    return config
+
+
 def detections(bag: Path) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], object]:
     """MediaPipe (one hand, VIDEO mode) on every frame: pixels (T, 21, 2), world landmarks (T, 21, 3)
     (NaN where none), the colour-aligned depth images and the colour intrinsics."""
@@ -110,7 +131,7 @@ def lifting_alone(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
     uv_mp, world, depth, intr = detections(bag)
     n = min(len(uv_mp), len(truth.t_s))
     found = np.isfinite(world[:n]).all(axis=(1, 2))
-    deproject, lift = DeprojectConfig(), LiftConfig()
+    deproject, lift, one_px = DeprojectConfig(), LiftConfig(), DeprojectConfig(window_px=1)
     cols = {}
     for label, uv in (("true pixels", truth.uv_px[:n]), ("MediaPipe pixels", uv_mp[:n])):
         old = np.full((n, 21, 3), np.nan)
@@ -118,15 +139,18 @@ def lifting_alone(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
         for t in np.flatnonzero(found):
             old[t] = deproject_landmarks(uv[t], depth[t], intr, deproject).p_cam_m
             z[t] = sample_depth(uv[t], depth[t], deproject)
-        new = np.full((n, 21, 3), np.nan)
-        new[found] = fit_hands(uv[found], world[:n][found], z[found], intr, lift).p_cam_m
-        cols[f"old, {label}"] = lift_errors(old[found], truth.p_cam_m[:n][found])
-        cols[f"new, {label}"] = lift_errors(new[found], truth.p_cam_m[:n][found])
+        px = bone_sample_pixels(uv, BONE_LIFT.bone_samples)
+        bones = np.stack([sample_depth(px[t], depth[t], one_px) for t in np.flatnonzero(found)])
+        p_true = truth.p_cam_m[:n][found]
+        cols[f"old, {label}"] = lift_errors(old[found], p_true)
+        fitted = fit_hands(uv[found], world[:n][found], z[found], intr, lift).p_cam_m
+        cols[f"new, {label}"] = lift_errors(fitted, p_true)
+        cols[f"new + bone samples, {label}"] = lift_errors(
+            fit_hands(uv[found], world[:n][found], z[found], intr, BONE_LIFT, bones).p_cam_m, p_true)
         if label == "true pixels":
-            shape = np.full((n, 21, 3), np.nan)
-            shape[found] = perturbed_true_shape(truth.p_cam_m[:n][found], np.random.default_rng(0))
-            fitted = fit_hands(uv[found], shape[found], z[found], intr, lift).p_cam_m
-            cols["new, true pixels, true shape ± 3 mm"] = lift_errors(fitted, truth.p_cam_m[:n][found])
+            shape = perturbed_true_shape(p_true, np.random.default_rng(0))
+            fitted = fit_hands(uv[found], shape, z[found], intr, lift).p_cam_m
+            cols["new, true pixels, true shape ± 3 mm"] = lift_errors(fitted, p_true)
     return cols
 
 
@@ -226,6 +250,12 @@ def video_metrics(traj: Trajectory, fps: float) -> dict[str, str]:
         "lift residual median (mm)": f"{report.lift_residual_mm_median:.1f}",
         "EE jitter (mm / deg)": f"{report.ee_jitter_mm:.2f} / {report.ee_jitter_deg:.2f}",
     }
+    z = traj.target_pose_base[:, :3, 2]
+    both = traj.target_valid[1:] & traj.target_valid[:-1]
+    change = np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", z[1:], z[:-1]), -1.0, 1.0)))[both]
+    if change.size:
+        out["target approach change per frame (deg)"] = (f"{np.median(change):.2f} / "
+                                                          f"{np.percentile(change, 90):.2f}")
     if report.target_paths:
         paths = report.target_paths
         out["target path tips/wrist/palm"] = "/".join(str(paths[p]) for p in ("tips", "wrist", "palm"))
@@ -234,22 +264,35 @@ def video_metrics(traj: Trajectory, fps: float) -> dict[str, str]:
     return out
 
 
-def fit_cost(bag: Path, batch: int = 8, repeats: int = 5) -> tuple[float, float]:
-    """Process CPU and wall ms/frame (best of ``repeats``) of :func:`fit_hands` on the sample's
-    detections in batches of ``batch`` frames. On this shared 2-core VM other tenants inflate the
-    wall time; the CPU time is the stage's own cost."""
+def fit_cost(bag: Path, batch: int = 8, repeats: int = 5) -> dict[str, float]:
+    """Process CPU ms/frame (best of ``repeats``) of the lift stage's own work on the sample's
+    detections in batches of ``batch`` frames: :func:`fit_hands` with the bone samples and their
+    depth (aligned from the raw depth, as pass 1 does with ``lift.bone_samples: 3``). On this
+    shared 2-core VM other tenants inflate the wall time; the CPU time is the stage's own cost.
+    (The landmark windows are aligned for the paper's method too.)"""
     uv, world, depth, intr = detections(bag)
     found = np.flatnonzero(np.isfinite(world).all(axis=(1, 2)))
     z = np.stack([sample_depth(uv[t], depth[t]) for t in found])
-    cpu, wall = np.inf, np.inf
-    for _ in range(repeats):
-        cpu0, wall0 = time.process_time(), time.perf_counter()
-        for k in range(0, len(found), batch):
-            idx = found[k : k + batch]
-            fit_hands(uv[idx], world[idx], z[k : k + batch], intr)
-        cpu = min(cpu, (time.process_time() - cpu0) / len(found) * 1e3)
-        wall = min(wall, (time.perf_counter() - wall0) / len(found) * 1e3)
-    return cpu, wall
+    lift, deproject = BONE_LIFT, DeprojectConfig()
+    with open_recording(bag) as rec:
+        raw = [frame.depth_raw for frame in rec.iter_frames(with_depth=True, align=False)]
+        aligner = rec.aligner
+        best = {"fit": np.inf, "bone depth": np.inf, "fit with bones": np.inf}
+        for _ in range(repeats):
+            spent = dict.fromkeys(best, 0.0)
+            for k in range(0, len(found), batch):
+                idx = found[k : k + batch]
+                cpu0 = time.process_time()
+                fit_hands(uv[idx], world[idx], z[k : k + batch], intr, LiftConfig())
+                cpu1 = time.process_time()
+                bones = bone_depths(aligner, [raw[t] for t in idx], uv[idx], deproject, lift)
+                cpu2 = time.process_time()
+                fit_hands(uv[idx], world[idx], z[k : k + batch], intr, lift, bones)
+                spent["fit"] += cpu1 - cpu0
+                spent["bone depth"] += cpu2 - cpu1
+                spent["fit with bones"] += time.process_time() - cpu2
+            best = {name: min(best[name], spent[name] / len(found) * 1e3) for name in best}
+    return best
 
 
 def _camera_moved(distance_m: float) -> CameraPoseConfig:
@@ -341,7 +384,8 @@ def main() -> None:
     print(table(out["lifting_alone"]))
     print("\n### 2. End to end, real MediaPipe model, rendered sample (error median / p90 vs truth)\n")
     out["end_to_end"] = {name: end_to_end(convert(bag, cfg())[0], truth)
-                         for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config))}
+                         for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config),
+                                           ("new + lift.bone_samples: 3", bone_samples_config))}
     print(table(out["end_to_end"]))
     print("\n### 2b. Where the error comes from: new lifting end to end with pixels / shape from the truth\n")
     out["error_sources"] = error_sources(bag, truth)
@@ -352,11 +396,14 @@ def main() -> None:
     print("\n### 3. Real hand video, constant-plane depth\n")
     vbag = video_bag()
     out["video"] = {name: video_metrics(*convert(vbag, cfg()))
-                    for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config))}
+                    for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config),
+                                      ("new, thumb_base: mcp", paper_thumb_config),
+                                      ("new + lift.bone_samples: 3", bone_samples_config))}
     print(table(out["video"]))
-    cpu, wall = fit_cost(bag)
-    out["fit_ms_per_frame"] = {"cpu": cpu, "wall": wall}
-    print(f"\n### 4. Cost: fit_hands {cpu:.3f} ms/frame CPU, {wall:.3f} ms wall (batches of 8, best of 5)")
+    cost = fit_cost(bag)
+    out["lift_cpu_ms_per_frame"] = cost
+    print(f"\n### 4. Cost (CPU ms/frame, batches of 8, best of 5): fit_hands {cost['fit']:.3f}; with "
+          f"lift.bone_samples: 3, their depth {cost['bone depth']:.3f} + fit {cost['fit with bones']:.3f}")
     if args.hard:
         out["hard"] = hard_cases()
     print(f"\nwritten {write_json('lifting', out)}")

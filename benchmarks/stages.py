@@ -8,7 +8,9 @@ Each stage runs alone over every frame of a recording (default: the rendered 10 
 * detection: MediaPipe VIDEO mode, ``num_hands`` 1 (default) and 2; hand selection;
 * depth alignment in the 21 landmark windows, as pass 1 batches it (default) and one frame per call;
   for reference the hand's bounding box (with and without ``refine``) and the full frame;
-* deprojection (window-median depth, MCP fallback, 50 % rule);
+* lifting as pass 1 does it (default ``fit``: the fit and the deprojection it falls back on; the
+  bone samples' depth when ``lift.bone_samples`` is on), 8 frames per call; the paper's
+  deprojection alone (window-median depth, MCP fallback, 50 % rule) for reference;
 * offline retargeting: landmark bridging + smoothing, target pose, gripper, IK (warm-started),
   joint smoothing + limits, follower units (each timed over the whole track, divided by frames);
 * the writer process's second decode of the colour frames;
@@ -52,7 +54,7 @@ from lerobot.configs.video import RGBEncoderConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.datasets.video_utils import StreamingVideoEncoder
 
-from lerobot_handshadow.convert import retarget as rt
+from lerobot_handshadow.convert import actions as rt
 from lerobot_handshadow.convert.camera_pose.extrinsics import camera_to_base
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.dataset.dataset_writer import ROBOT_TYPE, dataset_features
@@ -68,6 +70,7 @@ from lerobot_handshadow.convert.depth.align import AlignConfig, DepthAligner
 from lerobot_handshadow.convert.depth.deproject import deproject_landmarks
 from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeDetectorConfig, MediaPipeHandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
+from lerobot_handshadow.convert.lift.hands import bone_depths, lift_hands
 from lerobot_handshadow.convert.observe import HandObservations
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
 from lerobot_handshadow.convert.recording.frame_gate import episode_frames
@@ -334,10 +337,21 @@ def main() -> None:
                     for (f, _), roi in zip(seen, rois, strict=True)]
         results[name] = median_timing(repeat(align, args.repeats), len(seen))
     depths = [aligner.align_window_stack(f.depth_raw, h.uv_px, window) for f, h in seen]
-    results["deprojection"] = median_timing(repeat(lambda: [
+    results["deprojection alone, the paper's method (reference)"] = median_timing(repeat(lambda: [
         deproject_landmarks(h.uv_px, d, intr, config.deproject)
         for (_, h), d in zip(seen, depths, strict=True)
     ], args.repeats), len(seen))
+
+    def lift_batches() -> None:
+        for k in range(0, len(seen), batch):
+            part = seen[k : k + batch]
+            uv = np.stack([h.uv_px for _, h in part])
+            bones = bone_depths(aligner, [f.depth_raw for f, _ in part], uv, config.deproject, config.lift)
+            lift_hands(uv, [h.p_world_m for _, h in part], np.stack(depths[k : k + batch]), intr,
+                       config.deproject, config.lift, bones)
+
+    results[f"lifting as configured (fit, deprojection fallback, bone samples if on), {batch} per call"] = (
+        median_timing(repeat(lift_batches, args.repeats), len(seen)))
     roi_px = float(np.median([(r[2] - r[0]) * (r[3] - r[1]) for r in rois]))
 
     obs = observations(frames, chosen, aligner, config)

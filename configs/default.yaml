@@ -165,6 +165,13 @@ lift:
   # (deproject: section), bit for bit as before; with hand_pose.degenerate_fallback: none as well,
   # the whole conversion is the paper's.
   behind_m: 0.05
+  # bone_samples depth pixels along each bone (0 = off, else >= 3); a bone whose samples
+  # (+ offsets) lie within bone_flat_m of a line gives its two joints a candidate depth, and a
+  # landmark keeps the farthest of its own depth and its bones' that lies on the fitted hand (an
+  # occluder only lies in front: the thumb MCP under the palm's edge). Off by default: with
+  # MediaPipe's pixels it adds jerk and little accuracy (see config_lift.py).
+  bone_flat_m: 0.004
+  bone_samples: 0
   completion_sigma_m: 0.02
   consistency_m: 0.015
   iterations: 5

@@ -103,6 +103,30 @@ MUTATIONS = (
         ("tests/convert/retarget/test_hand_pose.py",),
     ),
     Mutation(
+        "bones-ignored",
+        "bone depths never chosen (a joint under the palm's edge keeps the occluder's depth)",
+        (
+            (
+                f"{PKG}/convert/lift/fit.py",
+                "candidates = np.concatenate([candidates, ends], axis=2)",
+                "candidates = np.concatenate([candidates, ends[..., :0]], axis=2)",
+            ),
+        ),
+        ("tests/convert/lift/test_fit.py",),
+    ),
+    Mutation(
+        "bone-not-flat",
+        "a bone gives candidates even when its samples do not lie on one surface",
+        (
+            (
+                f"{PKG}/convert/lift/bones.py",
+                "usable = np.isfinite(deviation) & (deviation <= flat_m)",
+                "usable = np.isfinite(deviation)",
+            ),
+        ),
+        ("tests/convert/lift/test_bones.py",),
+    ),
+    Mutation(
         "gripper-reversed",
         "gripper 0–100 reversed (100 = closed)",
         (

@@ -29,7 +29,7 @@ from lerobot_handshadow.convert.hands.chunked import ChunkedDetection, ChunkStat
 from lerobot_handshadow.convert.hands.detector import HandDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus
-from lerobot_handshadow.convert.lift.hands import lift_hands
+from lerobot_handshadow.convert.lift.hands import bone_depths, lift_hands
 from lerobot_handshadow.convert.recording.base import Recording
 from lerobot_handshadow.convert.recording.prefetch import prefetch
 from lerobot_handshadow.convert.recording.timeline import TimelineReport
@@ -152,8 +152,9 @@ def _lift(
     if hands:
         uvs = np.stack([hand.uv_px for hand in hands])
         windows = recording.aligner.align_window_stacks(depths, uvs, deproject.window_px)
+        bones = bone_depths(recording.aligner, depths, uvs, deproject, lift)
         worlds = [hand.p_world_m for hand in hands]
-        lifted = iter(lift_hands(uvs, worlds, windows, recording.color_intrinsics, deproject, lift))
+        lifted = iter(lift_hands(uvs, worlds, windows, recording.color_intrinsics, deproject, lift, bones))
     for frame, hand, seen in batch:
         uv = np.full((NUM_LANDMARKS, 2), np.nan)
         p_cam = np.full((NUM_LANDMARKS, 3), np.nan)

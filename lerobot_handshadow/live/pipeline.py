@@ -24,7 +24,7 @@ from lerobot_handshadow.convert.hands.mediapipe_detector import MediaPipeHandDet
 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector
 from lerobot_handshadow.convert.hands.tracking import HandSelector
 from lerobot_handshadow.convert.lift import LiftConfig
-from lerobot_handshadow.convert.lift.hands import LiftedHand, lift_hands
+from lerobot_handshadow.convert.lift.hands import LiftedHand, bone_depths, lift_hands
 from lerobot_handshadow.convert.retarget.filters import OneEuroFilter
 from lerobot_handshadow.convert.retarget.gripper import GripperEstimator
 from lerobot_handshadow.convert.retarget.hand_pose import gripper_target_from_landmarks
@@ -46,8 +46,9 @@ def lift_landmarks(
     acceptance: depth aligned to colour in the landmark windows only, then lifted exactly as the
     converter's pass 1 lifts (:func:`~lerobot_handshadow.convert.lift.hands.lift_hands`)."""
     windows_m = aligner.align_window_stack(depth_raw, hand.uv_px, deproject.window_px)
+    bones = bone_depths(aligner, [depth_raw], hand.uv_px[None], deproject, lift)
     intr = aligner.color_intr
-    return lift_hands(hand.uv_px[None], [hand.p_world_m], windows_m[None], intr, deproject, lift)[0]
+    return lift_hands(hand.uv_px[None], [hand.p_world_m], windows_m[None], intr, deproject, lift, bones)[0]
 
 
 def make_detector(config: ConvertConfig, landmarks: str | None) -> HandDetector:

@@ -8,7 +8,8 @@ per-frame :class:`LiftStatus`. :class:`LiftConfig` (``lift:`` in the YAML) selec
 paper's per-landmark deprojection (``method: depth``).
 
 Modules: :mod:`.config_lift` (the configuration and the surface offsets), :mod:`.fit` (the fit),
-:mod:`.hands` (the configured method on a batch of hands: what pass 1 and the live mode call).
+:mod:`.bones` (depth sampled along the bones, for joints hidden at their own pixel), :mod:`.hands`
+(the configured method on a batch of hands: what pass 1 and the live mode call).
 """
 
 from lerobot_handshadow.convert.lift.config_lift import LiftConfig

@@ -31,8 +31,9 @@ class LiftConfig:
 
     ``fit`` (default): the detector's metric hand (MediaPipe's world landmarks) is fitted to the
     depth-lifted landmarks (a robust similarity transform, also pulled onto the pixel rays of
-    landmarks without usable depth). A landmark whose depth agrees with the fitted hand within
-    ``consistency_m`` keeps its own depth (+ its surface offset); one that disagrees (occluded by
+    landmarks without usable depth). A landmark whose depth (its own, or its bones' visible surface
+    extrapolated to it: ``bone_samples``) agrees with the fitted hand within ``consistency_m``
+    keeps the farthest such depth (+ its surface offset); one that disagrees (occluded by
     another finger or a held object, on a depth edge, background, hole) takes its depth from the
     fitted hand, corrected by its consistent neighbours, on its own pixel ray. Every landmark of an
     accepted hand then has a position. ``depth``: the paper's per-landmark deprojection
@@ -54,6 +55,16 @@ class LiftConfig:
     """Tukey scale of the fit: a landmark this far (3-D) from the fitted hand has no weight."""
     ray_weight: float = 0.3
     """Weight of the pixel-ray constraint of a landmark without consistent depth (1 = as a 3-D point)."""
+    bone_samples: int = 0
+    """Depth pixels sampled along each bone (``lift.bones``; 0 = off, else at least 3): a landmark
+    hidden just behind another part of the hand takes the farthest of its own depth and its bones'
+    visible surfaces extrapolated to it, where that lies on the fitted hand. With the true pixels
+    of the built-in sample, 3 brings the thumb MCP from 10.2 to 4.0 mm and the wrist from 3.8 to
+    1.4; with MediaPipe's, whose errors are lateral, accuracy barely moves (tool orientation 4.2 →
+    3.6°) and the samples' jitter raises the written wrist jerk by a third (``benchmarks/lifting.py``,
+    ``accuracy.py``), so it is off by default. Costs ≈ 0.25 ms/frame at 3."""
+    bone_flat_m: float = 0.004
+    """A bone's samples (+ offsets) must lie within this of one straight line to give candidates."""
     completion_sigma_m: float = 0.02
     """An inconsistent landmark's depth correction averages its consistent neighbours' residuals,
     Gaussian-weighted by their distance in the hand shape (σ, m)."""
@@ -79,9 +90,11 @@ class LiftConfig:
                 f"LiftConfig.surface_offset_m needs {NUM_LANDMARKS} values in [0, 0.05) m, got "
                 f"{self.surface_offset_m}"
             )
-        for name in ("consistency_m", "robust_m", "completion_sigma_m"):
+        for name in ("consistency_m", "robust_m", "completion_sigma_m", "bone_flat_m"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"LiftConfig.{name} must be > 0 metres, got {getattr(self, name)}")
+        if self.bone_samples != 0 and self.bone_samples < 3:
+            raise ValueError(f"LiftConfig.bone_samples must be 0 (off) or >= 3, got {self.bone_samples}")
         if not 0.0 <= self.ray_weight <= 1.0:
             raise ValueError(f"LiftConfig.ray_weight must be in [0, 1], got {self.ray_weight}")
         if self.iterations < 1:

@@ -8,9 +8,12 @@ skin → joint-centre offset and ``W`` the detector's shape (MediaPipe world lan
 2. a similarity ``F = s·R·W + t`` fitted to the ``Q_i`` by iteratively reweighted Umeyama
    (Tukey weights, scale ``robust_m``), each landmark also pulled onto its own pixel ray with
    weight ``ray_weight`` (so a landmark without usable depth still constrains the rotation);
-3. residual ``ρ_i = Q_i,z − F_i,z``; consistent where ``−consistency_m < ρ_i < behind_m`` (a
-   surface behind the fitted hand cannot be an occluder: the shape is wrong there, not the depth);
-4. a consistent landmark keeps ``Q_i``; an inconsistent one lies on its pixel ray at the depth
+3. the landmark's measured centre depth: the farthest of its own ``Q_i,z`` and the depths its
+   bones' visible surfaces extrapolate to (:mod:`.bones`, when given) that lies on the fitted hand,
+   ``−consistency_m < ρ_i < behind_m`` with ``ρ_i`` = measured − ``F_i,z`` (an occluder lies in
+   front; a surface behind the fitted hand is the shape's error, not the depth's); the landmark is
+   consistent when one does;
+4. a consistent landmark lies on its pixel ray at that depth; an inconsistent one at the depth
    ``F_i,z`` plus the Gaussian-weighted mean residual of the consistent landmarks near it in the
    shape (the local depth correction of the shape's errors).
 
@@ -26,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lerobot_handshadow.camera.lens import pixel_rays
+from lerobot_handshadow.convert.lift.bones import BONES, bone_end_depths, bone_sample_pixels
 from lerobot_handshadow.convert.lift.config_lift import LiftConfig
 from lerobot_handshadow.types import NUM_LANDMARKS, Intrinsics
 
@@ -48,9 +52,11 @@ class LiftedHands(NamedTuple):
     p_cam_m: np.ndarray
     """(B, 21, 3) landmark centres in the camera frame (m); NaN where ``status`` is not OK."""
     consistent: np.ndarray
-    """(B, 21) bool: the landmark's own depth agrees with the fitted hand (it was used as measured)."""
+    """(B, 21) bool: a measured depth of the landmark (its own, or along its bones) agrees with the
+    fitted hand (the farthest such one was used)."""
     residual_m: np.ndarray
-    """(B, 21) measured − fitted depth of each landmark's centre (m), NaN without a depth."""
+    """(B, 21) measured (the one used, else its own) − fitted depth of each landmark's centre (m),
+    NaN without a depth."""
     scale: np.ndarray
     """(B,) fitted size relative to the detector's shape (NaN where no fit)."""
     status: np.ndarray
@@ -83,10 +89,12 @@ DEFAULT_CONFIG = LiftConfig()
 
 def fit_hands(
     uv_px: np.ndarray, p_world_m: np.ndarray, depth_m: np.ndarray, intr: Intrinsics,
-    config: LiftConfig = DEFAULT_CONFIG,
+    config: LiftConfig = DEFAULT_CONFIG, bone_depth_m: np.ndarray | None = None,
 ) -> LiftedHands:
-    """Lift B hands: pixels ``uv_px`` (B, 21, 2), the detector's shapes ``p_world_m`` (B, 21, 3) and
-    the measured depth at each landmark ``depth_m`` (B, 21) (m along the optical axis, NaN = none)."""
+    """Lift B hands: pixels ``uv_px`` (B, 21, 2), the detector's shapes ``p_world_m`` (B, 21, 3), the
+    measured depth at each landmark ``depth_m`` (B, 21) (m along the optical axis, NaN = none) and,
+    optionally, at the bone samples ``bone_depth_m`` (B, len(BONES)·k) at
+    ``bones.bone_sample_pixels(uv_px, k)`` (NaN = none)."""
     uv_px = np.asarray(uv_px, dtype=np.float64)
     W = np.asarray(p_world_m, dtype=np.float64)
     z = np.asarray(depth_m, dtype=np.float64)
@@ -118,9 +126,23 @@ def fit_hands(
         target = np.where((tukey > 0.0)[..., None], Q, on_ray)
         s, R, t = _umeyama(W, target, np.maximum(tukey, config.ray_weight) + 1e-9)
     F = _apply(s, R, t, W)
-    residual = np.where(has_depth, zc - F[..., 2], np.nan)
-    rho = np.nan_to_num(residual, nan=np.inf)
-    consistent = has_depth & (rho > -config.consistency_m) & (rho < config.behind_m)
+    candidates = np.where(has_depth, zc, np.nan)[..., None]
+    if bone_depth_m is not None:
+        bone_depth_m = np.asarray(bone_depth_m, dtype=np.float64)
+        k = bone_depth_m.shape[1] // len(BONES) if bone_depth_m.ndim == 2 else 0
+        if bone_depth_m.shape != (B, len(BONES) * k) or k < 3:
+            raise ValueError(
+                f"fit_hands needs bone_depth_m (B, {len(BONES)}·k) with k >= 3, got {bone_depth_m.shape}"
+            )
+        sample_px = bone_sample_pixels(np.where(shaped[:, None, None], uv_px, 0.0), k)
+        offsets = np.asarray(config.surface_offset_m)
+        ends = bone_end_depths(bone_depth_m, sample_px, intr, offsets, config.bone_flat_m)
+        candidates = np.concatenate([candidates, ends], axis=2)
+    rho = candidates - F[..., 2, None]
+    on_hand = (rho > -config.consistency_m) & (rho < config.behind_m)  # NaN compares False
+    consistent = on_hand.any(axis=2) & shaped[:, None]
+    z_measured = np.where(on_hand, candidates, -np.inf).max(axis=2)
+    residual = np.where(consistent, z_measured - F[..., 2], np.where(has_depth, zc - F[..., 2], np.nan))
 
     # Local correction of the shape's depth error from the consistent landmarks near each landmark.
     sq = np.einsum("bnk,bnk->bn", W, W)
@@ -130,7 +152,7 @@ def fit_hands(
     near = near * consistent[:, None, :]
     total = near.sum(axis=2)
     correction = np.einsum("bij,bj->bi", near, np.where(consistent, residual, 0.0)) / np.maximum(total, 1e-12)
-    z_out = np.where(consistent, zc, F[..., 2] + np.where(total > 1e-6, correction, 0.0))
+    z_out = np.where(consistent, z_measured, F[..., 2] + np.where(total > 1e-6, correction, 0.0))
     p_cam = x * z_out[..., None]
 
     lo, hi = config.scale_range

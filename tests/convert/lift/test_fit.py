@@ -11,6 +11,7 @@ import pytest
 
 from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, sample_depth
 from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus, fit_hands
+from lerobot_handshadow.convert.lift.bones import bone_sample_pixels
 from lerobot_handshadow.convert.lift.config_lift import SURFACE_OFFSET_M
 from lerobot_handshadow.convert.sample.builtin import (
     SampleConfig,
@@ -22,7 +23,7 @@ from lerobot_handshadow.convert.sample.hand_render import Box, HandRenderer
 from lerobot_handshadow.convert.sample.synthetic_hand import anatomical_hand
 from lerobot_handshadow.types import Intrinsics, RigidTransform
 
-INDEX_TIP = 8
+THUMB_MCP, INDEX_TIP = 2, 8
 
 
 def _rotation(rng: np.random.Generator) -> np.ndarray:
@@ -98,6 +99,30 @@ def test_an_occluded_fingertip_is_flagged_and_placed_by_the_shape(rendered) -> N
     assert fitted.consistent[0].sum() >= 15  # the rest of the hand stays as measured
 
 
+def test_a_joint_under_the_palm_s_edge_takes_its_bones_visible_surface(rendered) -> None:
+    """Seen from the stand, the thumb MCP projects onto the palm's edge, whose surface lies ≈ 2 cm
+    in front of the joint: within the consistency band, so its own depth is kept, ≈ 9 mm too near.
+    Its proximal phalanx is visible: sampled along the bone and extrapolated, it puts the joint
+    within a few mm. Measured over the five frames: thumb MCP median 8.8 mm without the bones, 3.1
+    with; the whole hand 3.89 → 2.94 mm. Bounds: 6 mm and 0.6× for the thumb MCP, no worse overall."""
+    config, truth, frames = rendered
+    z = np.stack([sample_depth(truth.uv_px[k], f.depth_m) for k, f in enumerate(frames)])
+    px = bone_sample_pixels(truth.uv_px, 3)
+    one_px = DeprojectConfig(window_px=1)
+    bones = np.stack([sample_depth(px[k], f.depth_m, one_px) for k, f in enumerate(frames)])
+    shapes = _detector_shape(truth.p_cam_m, np.random.default_rng(0))
+    errors = {}
+    for label, bone_depth in (("own", None), ("bones", bones)):
+        fitted = fit_hands(truth.uv_px, shapes, z, config.intrinsics, LiftConfig(), bone_depth)
+        assert (fitted.status == LiftStatus.OK).all()
+        errors[label] = np.linalg.norm(fitted.p_cam_m - truth.p_cam_m, axis=2) * 1e3
+    own, with_bones = np.median(errors["own"][:, THUMB_MCP]), np.median(errors["bones"][:, THUMB_MCP])
+    print(f"thumb MCP {own:.1f} → {with_bones:.1f} mm; all {np.median(errors['own']):.2f} → "
+          f"{np.median(errors['bones']):.2f} mm")
+    assert with_bones <= 6.0 and with_bones <= 0.6 * own
+    assert np.median(errors["bones"]) <= np.median(errors["own"])
+
+
 def test_no_depth_implausible_size_and_missing_shape_are_told_apart(rendered) -> None:
     config, truth, frames = rendered
     shapes = _detector_shape(truth.p_cam_m[:3], np.random.default_rng(2))
@@ -115,7 +140,8 @@ def test_no_depth_implausible_size_and_missing_shape_are_told_apart(rendered) ->
     ("field", "value", "words"),
     [("method", "mesh", "'fit' or 'depth'"), ("consistency_m", 0.0, "consistency_m"),
      ("surface_offset_m", (0.01,) * 20, "21 values"), ("scale_range", (1.2, 2.0), "0 < lo < 1 < hi"),
-     ("min_consistent", 2, "min_depth_landmarks <= min_consistent")],
+     ("min_consistent", 2, "min_depth_landmarks <= min_consistent"),
+     ("bone_samples", 2, r"0 \(off\) or >= 3"), ("bone_flat_m", 0.0, "bone_flat_m")],
 )
 def test_config_errors_name_the_key(field: str, value: object, words: str) -> None:
     with pytest.raises(ValueError, match=words):
