@@ -16,7 +16,7 @@ frame-to-frame change of the commanded pose) and joint saturation (within 0.05 r
 Both ``num_hands`` settings of the detector are run. Prints markdown tables and writes
 ``outputs/bench/accuracy.json``.
 
-    .venv/bin/python benchmarks/accuracy.py
+    .venv/bin/python benchmarks/accuracy.py [--config FILE]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from bench_common import machine_info, machine_markdown, markdown_table, sample_bag, video_bag, write_json
 
-from lerobot_handshadow.convert.config import ConvertConfig
+from lerobot_handshadow.convert.config import ConvertConfig, load_config
 from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
 from lerobot_handshadow.convert.quality import EpisodeQuality, evaluate_episode, rotation_angle_rad
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
@@ -110,6 +110,8 @@ def metric_rows(reports: list[EpisodeQuality]) -> list[tuple[str, list[str]]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sample-s", type=float, default=10.0, help="duration of the rendered sample")
+    parser.add_argument("--config", type=Path, default=None,
+                        help="a converter YAML to measure instead of the defaults")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     chain = load_chain()
@@ -119,7 +121,7 @@ def main() -> None:
     truth_cols: dict[str, dict[str, float]] = {}
     out: dict[str, dict] = {}
     for hands in (2, 1):
-        config = ConvertConfig()
+        config = load_config(args.config)
         config.detector = dataclasses.replace(config.detector, num_hands=hands)
         for name, bag in inputs.items():
             column = f"{name}, num_hands={hands}"
