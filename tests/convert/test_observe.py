@@ -6,10 +6,12 @@ import dataclasses
 
 import numpy as np
 
-from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, sample_depth
 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector, load_detections, save_detections
 from lerobot_handshadow.convert.hands.tracking import HandSelectionConfig, HandSelector
 from lerobot_handshadow.convert.lift import LiftConfig, LiftStatus
+from lerobot_handshadow.convert.lift.bones import bone_sample_pixels
+from lerobot_handshadow.convert.lift.hands import bone_depths
 from lerobot_handshadow.convert.observe import ObserveConfig, observe_hand
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
 
@@ -131,3 +133,22 @@ def test_lift_fit_in_pass_one_places_the_shape_on_the_depth(converted_dataset, t
     print(f"median {np.median(error_mm):.2f} mm, consistent {obs.lift_consistent[det].mean():.1%}")
     assert np.median(error_mm) < 2.0
     assert obs.lift_consistent[det].mean() > 0.9 and obs.landmark_valid[det].all()
+
+
+
+def test_bone_samples_read_the_full_frame_s_depth(converted_dataset) -> None:
+    """``lift.bone_samples: 3``: pass 1's and the live mode's bone depths (``bone_depths``, aligned at
+    the sample pixels only, several frames per call) equal the full-frame alignment's depth there."""
+    lift, one_px = LiftConfig(bone_samples=3), DeprojectConfig(window_px=1)
+    with open_recording(converted_dataset.bag) as recording:
+        aligner = recording.aligner
+        frames = [f for f in recording.iter_frames(fps=converted_dataset.fps, with_depth=True, align=False)
+                  if converted_dataset.trajectory.detected[f.index]][::5]
+        uv = converted_dataset.trajectory.uv_px[[f.index for f in frames]]
+        got = bone_depths(aligner, [f.depth_raw for f in frames], uv, DeprojectConfig(), lift)
+        px = bone_sample_pixels(uv, 3)
+        full = [aligner.align(f.depth_raw) for f in frames]
+        expected = np.stack([sample_depth(px[i], depth, one_px) for i, depth in enumerate(full)])
+    assert len(frames) >= 10 and got.shape == expected.shape
+    np.testing.assert_array_equal(got, expected)
+    assert np.isfinite(got).all()  # the fixture's table lies behind every sample

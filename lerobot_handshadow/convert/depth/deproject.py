@@ -66,13 +66,6 @@ def _window_offsets(window_px: int) -> tuple[np.ndarray, np.ndarray]:
     return du.ravel(), dv.ravel()
 
 
-def valid_depths(depth_m: np.ndarray, config: DeprojectConfig = DeprojectConfig()) -> np.ndarray:
-    """``depth_m`` (m, any shape) as float64 with NaN where it is no valid measurement (0 = hole,
-    outside [min_depth_m, max_depth_m])."""
-    depth_m = np.asarray(depth_m, dtype=np.float64)
-    return np.where((depth_m >= config.min_depth_m) & (depth_m <= config.max_depth_m), depth_m, np.nan)
-
-
 def window_median(windows_m: np.ndarray, config: DeprojectConfig = DeprojectConfig()) -> np.ndarray:
     """(N,) median of the valid depths (m) of each window ``windows_m`` (N, w²); NaN where none is."""
     ok = (windows_m >= config.min_depth_m) & (windows_m <= config.max_depth_m)  # NaN compares False

@@ -12,12 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lerobot_handshadow.convert.depth.align import DepthAligner
-from lerobot_handshadow.convert.depth.deproject import (
-    DeprojectConfig,
-    deproject_landmarks,
-    valid_depths,
-    window_median,
-)
+from lerobot_handshadow.convert.depth.deproject import DeprojectConfig, deproject_landmarks, window_median
 from lerobot_handshadow.convert.lift.bones import bone_sample_pixels
 from lerobot_handshadow.convert.lift.config_lift import LiftConfig
 from lerobot_handshadow.convert.lift.fit import LiftStatus, fit_hands
@@ -50,7 +45,8 @@ def bone_depths(
     if lift.method != "fit" or not lift.bone_samples or not len(uv_px):
         return None
     px = bone_sample_pixels(uv_px, lift.bone_samples)
-    return valid_depths(aligner.align_window_stacks(depth_raws, px, 1)[..., 0, 0], deproject)
+    depth_m = aligner.align_window_stacks(depth_raws, px, 1).reshape(-1, 1)
+    return window_median(depth_m, deproject).reshape(px.shape[:2])
 
 
 def lift_hands(
