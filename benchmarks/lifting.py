@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import logging
 import time
 from pathlib import Path
@@ -102,9 +103,11 @@ def paper_thumb_config() -> ConvertConfig:
     return config
 
 
+@functools.cache
 def detections(bag: Path) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], object]:
     """MediaPipe (one hand, VIDEO mode) on every frame: pixels (T, 21, 2), world landmarks (T, 21, 3)
-    (NaN where none), the colour-aligned depth images and the colour intrinsics."""
+    (NaN where none), the colour-aligned depth images and the colour intrinsics. Run once per bag:
+    lifting alone, the error sources and the cost all read the same detections (not modified)."""
     uv, world, depth = [], [], []
     with open_recording(bag) as rec, MediaPipeHandDetector(MediaPipeDetectorConfig(num_hands=1)) as det:
         intr = rec.color_intrinsics
@@ -114,6 +117,11 @@ def detections(bag: Path) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], obj
             world.append(hands[0].p_world_m if hands else np.full((21, 3), np.nan))
             depth.append(frame.depth_m)
     return np.array(uv), np.array(world), depth, intr
+
+
+def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) angles (°) between the unit rows of ``a`` and ``b`` (N, 3)."""
+    return np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
 
 
 def lift_errors(p_est: np.ndarray, p_true: np.ndarray) -> dict[str, str]:
@@ -191,7 +199,7 @@ def end_to_end(traj: Trajectory, truth: SampleTruth) -> dict[str, str]:
     tv = traj.target_valid[:n]
     both = tv & traj.keep[:n]
     z_target, z_true = traj.target_pose_base[:n][both][:, :3, 2], truth.T_base_tool[:n][both][:, :3, 2]
-    approach = np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", z_target, z_true), -1.0, 1.0)))
+    approach = _angles_deg(z_target, z_true)
     out["target approach (deg)"] = f"{np.median(approach):.1f} / {np.percentile(approach, 90):.1f}"
     err3 = np.linalg.norm(traj.p_cam_m[:n] - truth.p_cam_m[:n], axis=2) * 1e3
     for name in ("thumb tip", "index tip", "wrist"):
@@ -252,7 +260,7 @@ def video_metrics(traj: Trajectory, fps: float) -> dict[str, str]:
     }
     z = traj.target_pose_base[:, :3, 2]
     both = traj.target_valid[1:] & traj.target_valid[:-1]
-    change = np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", z[1:], z[:-1]), -1.0, 1.0)))[both]
+    change = _angles_deg(z[1:], z[:-1])[both]
     if change.size:
         out["target approach change per frame (deg)"] = (f"{np.median(change):.2f} / "
                                                           f"{np.percentile(change, 90):.2f}")
