@@ -70,9 +70,13 @@ from lerobot_handshadow.robot.so101 import MOTORS
 from lerobot_handshadow.types import HandDetection
 
 GROUPS = {
-    "wrist": [0], "thumb MCP": [2], "index MCP": [5], "MCPs (5,9,13,17)": [5, 9, 13, 17],
+    "wrist": [0], "thumb CMC": [1], "thumb MCP": [2], "thumb IP": [3], "index MCP": [5],
+    "MCPs (5,9,13,17)": [5, 9, 13, 17], "PIPs (6,10,14,18)": [6, 10, 14, 18],
+    "DIPs (7,11,15,19)": [7, 11, 15, 19],
     "thumb tip": [4], "index tip": [8], "other tips": [12, 16, 20], "all": list(range(21)),
 }
+"""Landmark groups of the lifting tables: every landmark is in one besides "all" (the index MCP
+and tip are also shown alone, as the hand → gripper map reads them)."""
 
 
 def old_config() -> ConvertConfig:
@@ -160,6 +164,25 @@ def lifting_alone(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
             fitted = fit_hands(uv[found], shape, z[found], intr, lift).p_cam_m
             cols["new, true pixels, true shape ± 3 mm"] = lift_errors(fitted, p_true)
     return cols
+
+
+def skin_depths(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
+    """How far each landmark group's joint centre lies behind the surface the camera sees at its true
+    pixel (true depth − measured depth, 5×5 window median; median / p90, mm), beside the
+    view-independent skin offset the lift adds (``lift.surface_offset_m``)."""
+    _, world, depth, _ = detections(bag)
+    n = min(len(world), len(truth.t_s))
+    found = np.flatnonzero(np.isfinite(world[:n]).all(axis=(1, 2)))
+    z = np.stack([sample_depth(truth.uv_px[t], depth[t], DeprojectConfig()) for t in found])
+    behind = (truth.p_cam_m[found][..., 2] - z) * 1e3
+    offset = np.asarray(LiftConfig().surface_offset_m) * 1e3
+    out = {}
+    for name, idx in GROUPS.items():
+        e = behind[:, idx]
+        e = e[np.isfinite(e)]
+        out[name] = {"joint behind the seen surface (mm)": f"{np.median(e):.1f} / {np.percentile(e, 90):.1f}",
+                     "offset (mm)": f"{np.median(offset[idx]):.1f}"}
+    return out
 
 
 def perturbed_true_shape(p_cam_m: np.ndarray, rng: np.random.Generator, noise_m: float = 0.003) -> np.ndarray:
@@ -390,6 +413,10 @@ def main() -> None:
     print(f"\n### 1. Lifting alone, rendered {args.sample_s:g} s sample (3-D error median / p90, mm)\n")
     out["lifting_alone"] = lifting_alone(bag, truth)
     print(table(out["lifting_alone"]))
+    print("\n### 1b. How deep each joint lies under the surface the camera sees (true pixels)\n")
+    out["skin_depths"] = skin_depths(bag, truth)
+    rows = [[name, *col.values()] for name, col in out["skin_depths"].items()]
+    print(markdown_table(["", "joint behind the seen surface (mm)", "lift offset (mm)"], rows))
     print("\n### 2. End to end, real MediaPipe model, rendered sample (error median / p90 vs truth)\n")
     out["end_to_end"] = {name: end_to_end(convert(bag, cfg())[0], truth)
                          for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config),

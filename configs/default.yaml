@@ -183,6 +183,10 @@ lift:
   scale_range:
   - 0.6
   - 1.6
+  # a ramp soft_m wide across each edge of that band: a landmark whose depth lies near an edge
+  # takes a blend of its measured and the hand's depth, so crossing the edge moves it continuously
+  # (no frame-to-frame jump).
+  soft_m: 0.005
   # skin → joint centre along the ray, per landmark 0..20 (wrist; thumb CMC, MCP, IP, tip; index,
   # middle, ring, little MCP, PIP, DIP, tip): half the finger / knuckle / wrist thickness of an
   # adult hand (sources in config_lift.py).

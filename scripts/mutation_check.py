@@ -115,6 +115,18 @@ MUTATIONS = (
         ("tests/convert/lift/test_fit.py",),
     ),
     Mutation(
+        "band-hard-edge",
+        "the consistency band's edges are steps again (a residual crossing one makes the landmark jump)",
+        (
+            (
+                f"{PKG}/convert/lift/fit.py",
+                "return np.clip(np.minimum(front, back), 0.0, 1.0)",
+                "return np.where(np.isnan(front), np.nan, (np.minimum(front, back) >= 0.5).astype(float))",
+            ),
+        ),
+        ("tests/convert/lift/test_fit.py",),
+    ),
+    Mutation(
         "bone-not-flat",
         "a bone gives candidates even when its samples do not lie on one surface",
         (

@@ -51,6 +51,10 @@ class LiftConfig:
     front of the hand can put its surface farther away, so such a residual is the detector's shape
     error (MediaPipe's thumb is often 1–4 cm short), not an occlusion; the background seen past a
     depth edge lies farther. Set it to ``consistency_m`` for a symmetric test."""
+    soft_m: float = 0.005
+    """Width of the transition at each edge of that band: a landmark whose depth lies near an edge
+    takes a blend of its measured and its completed depth, so no frame-to-frame jump comes from a
+    residual crossing the edge."""
     robust_m: float = 0.03
     """Tukey scale of the fit: a landmark this far (3-D) from the fitted hand has no weight."""
     ray_weight: float = 0.3
@@ -90,7 +94,7 @@ class LiftConfig:
                 f"LiftConfig.surface_offset_m needs {NUM_LANDMARKS} values in [0, 0.05) m, got "
                 f"{self.surface_offset_m}"
             )
-        for name in ("consistency_m", "robust_m", "completion_sigma_m", "bone_flat_m"):
+        for name in ("consistency_m", "soft_m", "robust_m", "completion_sigma_m", "bone_flat_m"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"LiftConfig.{name} must be > 0 metres, got {getattr(self, name)}")
         if self.bone_samples != 0 and self.bone_samples < 3:

@@ -9,13 +9,15 @@ skin → joint-centre offset and ``W`` the detector's shape (MediaPipe world lan
    (Tukey weights, scale ``robust_m``), each landmark also pulled onto its own pixel ray with
    weight ``ray_weight`` (so a landmark without usable depth still constrains the rotation);
 3. the landmark's measured centre depth: the farthest of its own ``Q_i,z`` and the depths its
-   bones' visible surfaces extrapolate to (:mod:`.bones`, when given) that lies on the fitted hand,
-   ``−consistency_m < ρ_i < behind_m`` with ``ρ_i`` = measured − ``F_i,z`` (an occluder lies in
-   front; a surface behind the fitted hand is the shape's error, not the depth's); the landmark is
-   consistent when one does;
-4. a consistent landmark lies on its pixel ray at that depth; an inconsistent one at the depth
-   ``F_i,z`` plus the Gaussian-weighted mean residual of the consistent landmarks near it in the
-   shape (the local depth correction of the shape's errors).
+   bones' visible surfaces extrapolate to (:mod:`.bones`, when given) that lies on
+   the fitted hand, ``−consistency_m < ρ_i < behind_m`` with ``ρ_i`` = measured − ``F_i,z`` (an
+   occluder lies in front; a surface behind the fitted hand is the shape's error, not the
+   depth's), and its agreement ``a_i``: 1 inside that band, 0 outside, a ramp ``soft_m`` wide
+   across each edge; the landmark is consistent when ``a_i ≥ 0.5`` (the band's edge);
+4. the landmark lies on its pixel ray at the depth ``a_i · measured + (1 − a_i) · completed``, the
+   completed depth being ``F_i,z`` plus the mean residual of the landmarks near it in the shape
+   (Gaussian in their distance, weighted by their agreement: the local depth correction of the
+   shape's errors). A residual crossing a band edge therefore moves the landmark continuously.
 
 The frame is rejected when fewer than ``min_consistent`` landmarks agree or the fitted size is
 implausible; it has no depth at the hand with fewer than ``min_depth_landmarks`` depths.
@@ -53,7 +55,7 @@ class LiftedHands(NamedTuple):
     """(B, 21, 3) landmark centres in the camera frame (m); NaN where ``status`` is not OK."""
     consistent: np.ndarray
     """(B, 21) bool: a measured depth of the landmark (its own, or along its bones) agrees with the
-    fitted hand (the farthest such one was used)."""
+    fitted hand (agreement ≥ 0.5; the farthest such one was used)."""
     residual_m: np.ndarray
     """(B, 21) measured (the one used, else its own) − fitted depth of each landmark's centre (m),
     NaN without a depth."""
@@ -82,6 +84,17 @@ def _umeyama(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, n
 
 def _apply(s: np.ndarray, R: np.ndarray, t: np.ndarray, a: np.ndarray) -> np.ndarray:
     return s[:, None, None] * np.einsum("bjk,bnk->bnj", R, a) + t[:, None]
+
+
+def _band_weight(rho_m: np.ndarray, config: LiftConfig) -> np.ndarray:
+    """How much a measured − fitted centre depth ``rho_m`` agrees with the fitted hand: 1 inside
+    ``(−consistency_m, behind_m)``, 0 outside, a linear ramp ``soft_m`` wide centred on each edge (so
+    a landmark near an edge moves continuously between its measured and its completed depth). NaN
+    stays NaN."""
+    h = config.soft_m
+    front = (rho_m + config.consistency_m) / h + 0.5
+    back = (config.behind_m - rho_m) / h + 0.5
+    return np.clip(np.minimum(front, back), 0.0, 1.0)
 
 
 DEFAULT_CONFIG = LiftConfig()
@@ -139,20 +152,25 @@ def fit_hands(
         ends = bone_end_depths(bone_depth_m, sample_px, intr, offsets, config.bone_flat_m)
         candidates = np.concatenate([candidates, ends], axis=2)
     rho = candidates - F[..., 2, None]
-    on_hand = (rho > -config.consistency_m) & (rho < config.behind_m)  # NaN compares False
-    consistent = on_hand.any(axis=2) & shaped[:, None]
+    agree = np.nan_to_num(_band_weight(rho, config))
+    on_hand = agree > 0.0
     z_measured = np.where(on_hand, candidates, -np.inf).max(axis=2)
-    residual = np.where(consistent, z_measured - F[..., 2], np.where(has_depth, zc - F[..., 2], np.nan))
+    w_use = np.where(on_hand, np.where(candidates >= z_measured[..., None], agree, 0.0), 0.0).max(axis=2)
+    w_use = w_use * shaped[:, None]
+    consistent = w_use >= 0.5
+    residual = np.where(w_use > 0.0, z_measured - F[..., 2], np.where(has_depth, zc - F[..., 2], np.nan))
 
-    # Local correction of the shape's depth error from the consistent landmarks near each landmark.
+    # Local correction of the shape's depth error from the agreeing landmarks near each landmark.
     sq = np.einsum("bnk,bnk->bn", W, W)
     dist2 = np.maximum(sq[:, :, None] + sq[:, None] - 2.0 * W @ W.transpose(0, 2, 1), 0.0)
     inv_var = (s / config.completion_sigma_m) ** 2
     near = np.exp(-0.5 * dist2 * inv_var[:, None, None])
-    near = near * consistent[:, None, :]
+    near = near * w_use[:, None, :]
     total = near.sum(axis=2)
-    correction = np.einsum("bij,bj->bi", near, np.where(consistent, residual, 0.0)) / np.maximum(total, 1e-12)
-    z_out = np.where(consistent, z_measured, F[..., 2] + np.where(total > 1e-6, correction, 0.0))
+    correction = np.einsum("bij,bj->bi", near, np.where(w_use > 0.0, residual, 0.0))
+    correction /= np.maximum(total, 1e-12)
+    completed = F[..., 2] + np.where(total > 1e-6, correction, 0.0)
+    z_out = w_use * np.where(w_use > 0.0, z_measured, 0.0) + (1.0 - w_use) * completed
     p_cam = x * z_out[..., None]
 
     lo, hi = config.scale_range

@@ -62,7 +62,7 @@ def _lift(config, truth, depths, shapes, lift: LiftConfig | None = None):
 
 
 def test_fit_places_the_hand_on_its_joints_not_on_its_skin(rendered) -> None:
-    """Measured: median 3-D error 2.9 mm for the fit against 12.1 mm for the per-landmark deprojection
+    """Measured: median 3-D error 3.9 mm for the fit against 13.1 mm for the per-landmark deprojection
     (which sees the skin, ≈ 1 cm in front of the joints); bound 6 mm (2×), and the fit must beat it 2×."""
     config, truth, frames = rendered
     shapes = _detector_shape(truth.p_cam_m, np.random.default_rng(0))
@@ -141,7 +141,8 @@ def test_no_depth_implausible_size_and_missing_shape_are_told_apart(rendered) ->
     [("method", "mesh", "'fit' or 'depth'"), ("consistency_m", 0.0, "consistency_m"),
      ("surface_offset_m", (0.01,) * 20, "21 values"), ("scale_range", (1.2, 2.0), "0 < lo < 1 < hi"),
      ("min_consistent", 2, "min_depth_landmarks <= min_consistent"),
-     ("bone_samples", 2, r"0 \(off\) or >= 3"), ("bone_flat_m", 0.0, "bone_flat_m")],
+     ("bone_samples", 2, r"0 \(off\) or >= 3"), ("bone_flat_m", 0.0, "bone_flat_m"),
+     ("soft_m", 0.0, "soft_m")],
 )
 def test_config_errors_name_the_key(field: str, value: object, words: str) -> None:
     with pytest.raises(ValueError, match=words):
@@ -168,3 +169,27 @@ def test_depth_behind_the_fitted_hand_is_the_shape_s_error_in_front_an_occluder(
     assert not symmetric.consistent[0, 4]
     with pytest.raises(ValueError, match="behind_m"):
         LiftConfig(behind_m=0.01)
+
+
+def test_a_depth_crossing_the_band_s_edge_moves_the_landmark_continuously() -> None:
+    """The index tip's measured depth swept from 5 to 25 mm in front of an exact hand in 0.25 mm steps:
+    at the band's front edge (15 mm) it passes from its measured depth to the hand's. With the
+    default ramp (5 mm) no step moves it more than 2.5 mm (measured 1.75); with a hard edge one jumps
+    ≥ 10 mm (measured 15.7)."""
+    intr = Intrinsics(width=640, height=480, fx=615.0, fy=615.0, cx=319.5, cy=239.5)
+    p_cam = anatomical_hand(0.5) @ _rotation(np.random.default_rng(3)).T + np.array([0.0, 0.0, 0.45])
+    uv = p_cam[:, :2] / p_cam[:, 2:] * 615.0 + np.array([319.5, 239.5])
+    skin_z = p_cam[:, 2] - np.asarray(SURFACE_OFFSET_M)
+    shape = p_cam - p_cam.mean(axis=0)
+    front_m = np.arange(0.005, 0.025, 0.00025)
+    z = np.tile(skin_z, (len(front_m), 1))
+    z[:, INDEX_TIP] -= front_m
+    steps = {}
+    for label, soft in (("ramp", LiftConfig().soft_m), ("hard", 1e-7)):
+        fitted = fit_hands(np.tile(uv, (len(z), 1, 1)), np.tile(shape, (len(z), 1, 1)), z, intr,
+                           LiftConfig(soft_m=soft))
+        assert (fitted.status == LiftStatus.OK).all()
+        assert fitted.consistent[0, INDEX_TIP] and not fitted.consistent[-1, INDEX_TIP]
+        steps[label] = np.abs(np.diff(fitted.p_cam_m[:, INDEX_TIP, 2])).max() * 1e3
+    print(f"largest step: ramp {steps['ramp']:.2f} mm, hard edge {steps['hard']:.2f} mm")
+    assert steps["ramp"] <= 2.5 and steps["hard"] >= 10.0
