@@ -31,12 +31,13 @@ from bench_common import machine_info, machine_markdown, markdown_table, sample_
 
 from lerobot_handshadow.convert.config import ConvertConfig, load_config
 from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
-from lerobot_handshadow.convert.quality import EpisodeQuality, evaluate_episode, rotation_angle_rad
+from lerobot_handshadow.convert.quality import EpisodeQuality, evaluate_episode
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.convert.sample.builtin import SampleTruth, truth_path
 from lerobot_handshadow.robot.kinematics import SerialChain, load_chain
 from lerobot_handshadow.robot.so101 import MOTORS
+from lerobot_handshadow.types import rotation_angle_rad
 
 PAPER = {
     "detection rate": "62.8 % (347 frames); right hand 77.3 % (503)",

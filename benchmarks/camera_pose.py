@@ -41,7 +41,7 @@ from lerobot_handshadow.convert.camera_pose.marker import (
     board_page,
     page_pattern_origin_px,
 )
-from lerobot_handshadow.convert.camera_pose.track import observe_camera_poses, rotation_angle_rad
+from lerobot_handshadow.convert.camera_pose.track import observe_camera_poses
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector, save_detections
 from lerobot_handshadow.convert.hands.tracking import HandSelector
@@ -58,7 +58,7 @@ from lerobot_handshadow.convert.sample.builtin import (
 from lerobot_handshadow.convert.sample.printed_view import PrintViewConfig, render_print
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import MOTORS
-from lerobot_handshadow.types import HandDetection, Intrinsics, RigidTransform
+from lerobot_handshadow.types import HandDetection, Intrinsics, RigidTransform, rotation_angle_rad
 
 logger = logging.getLogger(__name__)
 

@@ -53,7 +53,7 @@ from lerobot_handshadow.convert.lift import LiftConfig, fit_hands
 from lerobot_handshadow.convert.lift.bones import bone_sample_pixels
 from lerobot_handshadow.convert.lift.hands import bone_depths
 from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
-from lerobot_handshadow.convert.quality import evaluate_episode, rotation_angle_rad
+from lerobot_handshadow.convert.quality import evaluate_episode
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
 from lerobot_handshadow.convert.retarget.hand_pose import HandPoseConfig
 from lerobot_handshadow.convert.retarget.trajectory import FRAME_REASONS, Trajectory
@@ -67,7 +67,7 @@ from lerobot_handshadow.convert.sample.builtin import (
 from lerobot_handshadow.convert.sample.synthetic_hand import SyntheticHandConfig
 from lerobot_handshadow.robot.kinematics import load_chain
 from lerobot_handshadow.robot.so101 import MOTORS
-from lerobot_handshadow.types import HandDetection
+from lerobot_handshadow.types import HandDetection, rotation_angle_rad
 
 GROUPS = {
     "wrist": [0], "thumb CMC": [1], "thumb MCP": [2], "thumb IP": [3], "index MCP": [5],

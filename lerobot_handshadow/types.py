@@ -78,6 +78,12 @@ class RigidTransform:
         return RigidTransform(self.R.T, -self.R.T @ self.t_m)
 
 
+def rotation_angle_rad(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """Angle (rad) of ``R_aᵀ R_b`` for stacks of rotations (..., 3, 3)."""
+    cos = (np.einsum("...ij,...ij->...", R_a, R_b) - 1.0) / 2.0
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
 @dataclass
 class RGBDFrame:
     """One frame of the constant-rate timeline.

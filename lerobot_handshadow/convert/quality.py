@@ -12,6 +12,7 @@ from lerobot_handshadow.convert.retarget.hand_pose import TARGET_PATHS
 from lerobot_handshadow.convert.retarget.trajectory import FRAME_REASONS, Trajectory
 from lerobot_handshadow.robot.kinematics import SerialChain
 from lerobot_handshadow.robot.so101 import MOTORS, ActionUnits, JointLimits, joints_to_action
+from lerobot_handshadow.types import rotation_angle_rad
 
 SATURATION_MARGIN_RAD = 0.05
 """A joint counts as saturated within this distance of a limit (the paper's definition)."""
@@ -77,12 +78,6 @@ def rms_jerk(x: np.ndarray, valid: np.ndarray, fps: float) -> np.ndarray:
         return np.full(x.shape[1], np.nan)
     jerk = (x[3:] - 3 * x[2:-1] + 3 * x[1:-2] - x[:-3]) * fps**3
     return np.sqrt(np.mean(jerk[ok] ** 2, axis=0))
-
-
-def rotation_angle_rad(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """Angle of ``R_aᵀ R_b`` for stacks of rotations (..., 3, 3)."""
-    cos = (np.einsum("...ij,...ij->...", R_a, R_b) - 1.0) / 2.0
-    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def bone_length_cv(p_m: np.ndarray, ok: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from lerobot_handshadow.convert.camera_pose.marker import BoardEstimator, MarkerConfig, window_depth
 from lerobot_handshadow.convert.errors import ConversionError
 from lerobot_handshadow.convert.recording.base import Recording
-from lerobot_handshadow.types import RigidTransform
+from lerobot_handshadow.types import RigidTransform, rotation_angle_rad
 
 logger = logging.getLogger(__name__)
 
@@ -93,12 +93,6 @@ def observe_camera_poses(
         )
     logger.info("%s: marker board found in %d of %d frames", recording.path.name, int(found.sum()), len(t_s))
     return CameraPoseObservations(t_s, T.astype(np.float64), found, n, rms.astype(np.float64), depth_n)
-
-
-def rotation_angle_rad(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """Angle of ``R_aᵀ R_b`` for stacks of rotations (..., 3, 3)."""
-    cos = (np.einsum("...ij,...ij->...", R_a, R_b) - 1.0) / 2.0
-    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def chordal_mean(R: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ import pytest
 
 from lerobot_handshadow.convert.actions import retarget
 from lerobot_handshadow.convert.camera_pose.extrinsics import CameraPoseConfig, camera_to_base
-from lerobot_handshadow.convert.camera_pose.track import CameraPoseObservations, rotation_angle_rad
+from lerobot_handshadow.convert.camera_pose.track import CameraPoseObservations
 from lerobot_handshadow.convert.config import ConvertConfig
 from lerobot_handshadow.convert.observe import HandObservations
 from lerobot_handshadow.convert.quality import evaluate_episode
@@ -24,7 +24,7 @@ from lerobot_handshadow.convert.retarget.camera_motion import (
 from lerobot_handshadow.convert.retarget.gaps import GapBridgingConfig
 from lerobot_handshadow.convert.sample.builtin import HeadMotionConfig, SampleConfig, head_path, sample_truth
 from lerobot_handshadow.robot.kinematics import load_chain
-from lerobot_handshadow.types import RigidTransform
+from lerobot_handshadow.types import RigidTransform, rotation_angle_rad
 
 HEAD_CAMERA = CameraPoseConfig(preset=None, position_m=(-0.05, 0.15, 0.60), look_at_m=(0.36, 0.15, 0.04))
 FPS = 30.0
