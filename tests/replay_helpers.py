@@ -16,6 +16,18 @@ from lerobot_handshadow.robot.so101 import ACTION_NAMES, joints_to_action
 IMAGE_KEY = "observation.images.egocentric"
 
 
+def dataset_columns(root: Path, repo_id: str) -> tuple[LeRobotDataset, np.ndarray, np.ndarray]:
+    """The dataset at ``root`` as LeRobot opens it, with its ``action`` and ``observation.state``
+    columns (N, 6) float64, read through its own table."""
+    dataset = LeRobotDataset(repo_id, root=root, download_videos=False)
+    table = dataset.hf_dataset.with_format("numpy")
+    return (
+        dataset,
+        np.asarray(table["action"], np.float64),
+        np.asarray(table["observation.state"], np.float64),
+    )
+
+
 def smooth_trajectory(n_frames: int, fps: int, phase_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """A smooth in-limits joint trajectory: arm ``q_rad`` (n, 5) and ``gripper_rad`` (n,).
 

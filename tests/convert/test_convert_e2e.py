@@ -15,6 +15,7 @@ from bag_helpers import hand_video_bag
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.motors import MotorNormMode
 from lerobot_units import lerobot_actions
+from replay_helpers import dataset_columns
 
 from lerobot_handshadow.camera.model import load_camera_model
 from lerobot_handshadow.convert.__main__ import collect_bags, main
@@ -27,19 +28,9 @@ from lerobot_handshadow.robot.so101 import ACTION_NAMES, action_limits
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _table(root: Path, repo_id: str) -> tuple[LeRobotDataset, np.ndarray, np.ndarray]:
-    dataset = LeRobotDataset(repo_id, root=root)
-    table = dataset.hf_dataset.with_format("numpy")
-    return (
-        dataset,
-        np.asarray(table["action"], np.float64),
-        np.asarray(table["observation.state"], np.float64),
-    )
-
-
 def test_actions_match_the_ground_truth_trajectory(converted_dataset) -> None:
     traj, truth = converted_dataset.trajectory, converted_dataset.truth
-    _, action, state = _table(converted_dataset.root, converted_dataset.repo_id)
+    _, action, state = dataset_columns(converted_dataset.root, converted_dataset.repo_id)
     expected = lerobot_actions(truth.q_rad, truth.gripper_rad)[traj.keep]  # LeRobot's _normalize
     assert traj.keep.mean() > 0.95  # the scripted hand stays in view
     error = np.abs(action - expected)
@@ -56,7 +47,7 @@ def test_actions_match_the_ground_truth_trajectory(converted_dataset) -> None:
 
 
 def test_dataset_is_complete_and_valid(converted_dataset) -> None:
-    dataset, action, _ = _table(converted_dataset.root, converted_dataset.repo_id)
+    dataset, action, _ = dataset_columns(converted_dataset.root, converted_dataset.repo_id)
     meta = dataset.meta
     assert meta.robot_type == "so_follower" and meta.fps == converted_dataset.fps
     assert meta.total_episodes == 1 and meta.total_frames == int(converted_dataset.trajectory.keep.sum())
@@ -80,7 +71,7 @@ def test_dataset_is_complete_and_valid(converted_dataset) -> None:
 def test_features_match_a_dataset_lerobot_record_writes(converted_dataset, tmp_path: Path) -> None:
     """Replay our dataset through the real lerobot-record on a mocked so101_follower and compare."""
     out = tmp_path / "recorded"
-    first = _table(converted_dataset.root, converted_dataset.repo_id)[1][0]
+    first = dataset_columns(converted_dataset.root, converted_dataset.repo_id)[1][0]
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     n = int(converted_dataset.trajectory.keep.sum())
     env.update(
@@ -126,7 +117,7 @@ def test_features_match_a_dataset_lerobot_record_writes(converted_dataset, tmp_p
     recorded = np.asarray(
         LeRobotDataset("local/recorded", root=out).hf_dataset.with_format("numpy")["action"]
     )
-    _, action, _ = _table(converted_dataset.root, converted_dataset.repo_id)
+    _, action, _ = dataset_columns(converted_dataset.root, converted_dataset.repo_id)
     np.testing.assert_allclose(recorded[: len(action)], action[: len(recorded)], atol=1e-3)
 
 
@@ -181,7 +172,7 @@ def test_real_hand_video_through_mediapipe(hand_video: Path, hand_model_path: Pa
     (report,) = convert_recordings([bag], "local/hand_video", root, config, progress=False).reports
     assert report.detection_rate > 0.97
     assert report.valid_target_rate > 0.9
-    _, action, _ = _table(root, "local/hand_video")
+    _, action, _ = dataset_columns(root, "local/hand_video")
     assert len(action) >= 0.9 * 90 and np.isfinite(action).all()
     assert np.ptp(action[:, 5]) > 10.0  # the hand goes from open palm to pinch: the gripper moves
     # The pose, against the detected hand in the image. Measured on the first 90 frames: tool point
@@ -304,7 +295,7 @@ def test_cli_replays_landmarks_with_the_paper_config(converted_dataset, tmp_path
     assert main(args) == 0
     printed = capsys.readouterr().out
     assert "IK pos. error mean/max (mm)" in printed and str(root) in printed
-    _, action, _ = _table(root, "t/paper")
+    _, action, _ = dataset_columns(root, "t/paper")
     assert np.isfinite(action).all() and np.abs(action).max() <= 100.0 + 1e-3
     traj = Trajectory.load(root / "meta" / "handshadow" / "episode_000000.npz")
     expected = lerobot_actions(traj.q_rad, traj.gripper_rad, MotorNormMode.RANGE_M100_100)[traj.keep]
@@ -360,8 +351,8 @@ def test_the_cli_converts_with_progress_bars_and_exits_cleanly(converted_dataset
     for problem in ("leaked", "Traceback", "Exception ignored"):
         assert problem not in proc.stderr, proc.stderr[-3000:]
     assert f"dataset written to {root}" in proc.stdout
-    _, action, _ = _table(root, "t/cli")
-    _, reference, _ = _table(converted_dataset.root, converted_dataset.repo_id)
+    _, action, _ = dataset_columns(root, "t/cli")
+    _, reference, _ = dataset_columns(converted_dataset.root, converted_dataset.repo_id)
     np.testing.assert_array_equal(action, reference)
 
 

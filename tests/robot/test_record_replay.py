@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from lerobot.datasets import LeRobotDataset
 from lerobot.robots.so_follower import SO101Follower, SO101FollowerConfig
+from replay_helpers import dataset_columns
 
 from lerobot_handshadow.robot.servo_profile import apply_paper_servo_profile
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, MOTORS
@@ -104,16 +105,6 @@ def _record(
     assert proc.returncode == 0, f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}"
 
 
-def _recorded(out: Path) -> tuple[LeRobotDataset, np.ndarray, np.ndarray]:
-    dataset = LeRobotDataset("local/replayed", root=out, download_videos=False)
-    table = dataset.hf_dataset.with_format("numpy")
-    return (
-        dataset,
-        np.asarray(table["action"], np.float64),
-        np.asarray(table["observation.state"], np.float64),
-    )
-
-
 def _expected_programme(source_actions: np.ndarray, n_calls: int) -> np.ndarray:
     """What the teleoperator returns per call: first action held, the episode, then the last one held."""
     hold_end = max(n_calls - LEAD_IN - len(source_actions), 0)
@@ -154,7 +145,7 @@ def test_record_on_mocked_so101_follower_writes_the_converted_actions(
 
     entries = _bus_log(log)
     goals = np.array([[e["values"][m] for m in MOTORS] for e in entries if e.get("data") == "Goal_Position"])
-    dataset, actions, states = _recorded(tmp_path / "out")
+    dataset, actions, states = dataset_columns(tmp_path / "out", "local/replayed")
     assert dataset.meta.robot_type == "so_follower"  # what so101_follower recordings carry
     assert dataset.meta.features["action"]["names"] == list(ACTION_NAMES)
     assert len(goals) == len(actions), "one goal written per recorded frame"
@@ -225,7 +216,7 @@ def test_record_in_simulation_tracks_the_converted_actions(
         _episode_time_s(source_actions),
     )
 
-    dataset, actions, states = _recorded(tmp_path / "out")
+    dataset, actions, states = dataset_columns(tmp_path / "out", "local/replayed")
     assert dataset.meta.robot_type == "so101_sim"
     assert dataset.meta.features["observation.images.front"]["shape"] == (48, 64, 3)
     assert len(actions) >= LEAD_IN + len(source_actions), f"only {len(actions)} frames: machine too slow"

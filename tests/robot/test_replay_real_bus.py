@@ -29,12 +29,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fake_feetech_serial import ServoChain
-from lerobot.datasets import LeRobotDataset
 from lerobot.motors import MotorCalibration, MotorNormMode
 from lerobot.robots.so_follower import SOFollower, SOFollowerRobotConfig
 from lerobot.teleoperators.utils import make_teleoperator_from_config
 from lerobot_units import MOTOR_NAMES, calibrated_bus
-from replay_helpers import make_source_dataset
+from replay_helpers import dataset_columns, make_source_dataset
 
 from lerobot_handshadow.robot.config_handshadow import HandshadowConfig
 from lerobot_handshadow.robot.handshadow import CONVERTER_CONFIG
@@ -221,11 +220,7 @@ def test_lerobot_record_replays_through_the_real_bus(tmp_path: Path) -> None:
         )
     assert proc.returncode == 0, proc.stderr[-4000:]
     goals = np.array([[g[i + 1] for i in range(6)] for g in servos.goal_writes()], dtype=np.float64)
-    table = LeRobotDataset("local/replayed", root=tmp_path / "out").hf_dataset.with_format("numpy")
-    recorded, state = (
-        np.asarray(table["action"], np.float64),
-        np.asarray(table["observation.state"], np.float64),
-    )
+    _, recorded, state = dataset_columns(tmp_path / "out", "local/replayed")
     lead_in = round(lead_in_s * fps)
     assert len(goals) == len(recorded) >= lead_in + len(actions), (len(goals), len(recorded))
     programme = np.vstack(
