@@ -1,7 +1,8 @@
-"""Expected follower actions from LeRobot's own normalisation (``FeetechMotorsBus._normalize``).
+"""Expected follower actions from LeRobot's own normalisation (the follower's bus ``_normalize``).
 
 Joint angles become STS3215 ticks (4096 per turn, LeRobot's resolution − 1 per 2π; tick 2048 at
-the URDF zero), and a real ``FeetechMotorsBus`` (no port opened) calibrated over the URDF joint
+the URDF zero), and a real bus of the class ``so101_follower`` uses (LeRobot 0.7's
+``SerialMotorsBus``, 0.6's ``FeetechMotorsBus``; no port opened) calibrated over the URDF joint
 ranges normalises them: ``MotorNormMode.DEGREES`` or ``RANGE_M100_100`` for the arm,
 ``RANGE_0_100`` for the gripper, as ``so101_follower`` configures them. Nothing here calls
 ``robot.so101``'s conversion; only the URDF limits (``../shared`` URDF facts, REFERENCE §3) are
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 from lerobot.motors import Motor, MotorCalibration, MotorNormMode
-from lerobot.motors.feetech import FeetechMotorsBus
+from lerobot.robots.so_follower import so_follower as so_follower_module
 
 MOTOR_NAMES = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")
 URDF_LOWER_RAD = np.array([-1.91986, -1.74533, -1.69, -1.65806, -2.74385, -0.174533])
@@ -21,7 +22,13 @@ TICKS_PER_RAD = 4095 / (2 * np.pi)
 MID_TICK = 2048
 
 
-def calibrated_bus(arm_mode: MotorNormMode) -> FeetechMotorsBus:
+def follower_bus_class() -> type:
+    """The bus class ``SOFollower`` builds: the generic ``SerialMotorsBus`` of LeRobot >= 0.7, or
+    ``FeetechMotorsBus`` in 0.6 (in 0.7 a deprecated alias)."""
+    return getattr(so_follower_module, "SerialMotorsBus", None) or so_follower_module.FeetechMotorsBus
+
+
+def calibrated_bus(arm_mode: MotorNormMode):
     """A follower bus calibrated over the URDF ranges. Degree mode puts zero at the middle of the
     calibrated range, so there the arm ranges are made symmetric about the URDF zero (the wider
     side mirrored); ``RANGE_M100_100`` maps the URDF range itself onto [−100, 100]."""
@@ -41,7 +48,7 @@ def calibrated_bus(arm_mode: MotorNormMode) -> FeetechMotorsBus:
         )
         for i, name in enumerate(MOTOR_NAMES)
     }
-    return FeetechMotorsBus(port="/dev/null", motors=motors, calibration=calibration)
+    return follower_bus_class()(port="/dev/null", motors=motors, calibration=calibration)
 
 
 def lerobot_actions(

@@ -9,7 +9,7 @@ import pytest
 from lerobot.motors import Motor, MotorCalibration, MotorNormMode
 from lerobot.motors.motors_bus import SerialMotorsBus
 from lerobot.robots.so_follower import SOFollower, SOFollowerRobotConfig
-from lerobot.robots.so_follower import so_follower as so_follower_module
+from lerobot_units import follower_bus_class
 
 from lerobot_handshadow.robot.so101 import (
     ACTION_NAMES,
@@ -26,12 +26,6 @@ TICKS_PER_RAD = 4095 / (2 * np.pi)  # STS3215: 4096 steps per turn, LeRobot uses
 MID_TICK = 2048
 
 
-def _follower_bus_class() -> type[SerialMotorsBus]:
-    """The bus class ``SOFollower`` builds: the generic ``SerialMotorsBus`` of LeRobot >= 0.7, or
-    ``FeetechMotorsBus`` in 0.6 (in 0.7 a deprecated alias)."""
-    return getattr(so_follower_module, "SerialMotorsBus", None) or so_follower_module.FeetechMotorsBus
-
-
 def _calibrated_bus(arm_mode: MotorNormMode) -> tuple[SerialMotorsBus, JointLimits]:
     """A follower bus calibrated so that each joint's range is the URDF limits (in whole ticks, centred
     on tick 2048 for the arm so that degree-mode zero is the URDF zero), and those limits in rad."""
@@ -45,7 +39,7 @@ def _calibrated_bus(arm_mode: MotorNormMode) -> tuple[SerialMotorsBus, JointLimi
                                           range_max=int(hi_ticks[i])) for i, name in enumerate(MOTORS)}
     lower, upper = (lo_ticks - MID_TICK) / TICKS_PER_RAD, (hi_ticks - MID_TICK) / TICKS_PER_RAD
     limits = JointLimits(tuple(lower[:5]), tuple(upper[:5]), float(lower[5]), float(upper[5]))
-    return _follower_bus_class()(port="/dev/null", motors=motors, calibration=calibration), limits
+    return follower_bus_class()(port="/dev/null", motors=motors, calibration=calibration), limits
 
 
 @pytest.mark.parametrize(("arm_mode", "units"), [
