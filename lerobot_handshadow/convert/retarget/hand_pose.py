@@ -30,7 +30,9 @@ when a tip is missing ``d = norm(c − wrist)`` (REFERENCE §1 step 4). ``thumb_
 Where the frame is degenerate (``|sin(e1 line, d)| < min_sin_angle``: the finger direction runs along
 the jaw line) and ``degenerate_fallback: palm``, ``d`` is taken in the palm plane instead: from the
 wrist (0) to the middle of the index (5) and little-finger (17) MCPs, so every hand with its knuckles
-and wrist gives a target. :data:`TARGET_PATHS` names the path each frame took (``TargetTrack.path``).
+and wrist gives a target. A jaw line shorter than ``min_mcp_distance_m`` (its baseline: the knuckle
+row, or the paper's thumb → index MCP) is degenerate too, and gives none. :data:`TARGET_PATHS` names
+the path each frame took (``TargetTrack.path``).
 
 SO-101 ``gripper_frame_link`` (the IK tool frame, official URDF): ``z`` = approach; the moving jaw
 turns about tool ``−y`` and sits on the tool ``−x`` side, so the jaws open along tool ``x``
@@ -94,7 +96,8 @@ class HandPoseConfig:
     """Where ``u_thumb`` starts: the thumb's CMC (1), the whole thumb, or the paper's MCP (2), its
     phalanges only (see the module docstring)."""
     min_mcp_distance_m: float = 0.01
-    """Thumb/index MCPs closer than this give no target (degenerate detection)."""
+    """A jaw line shorter than this (index → little-finger MCP with ``knuckles``, thumb → index MCP
+    with ``thumb_index``) gives no target: a degenerate frame (a detection that collapsed the hand)."""
     min_sin_angle: float = 0.05
     """A jaw line (``e1`` before orthogonalisation) and ``d`` closer to parallel than asin(0.05) ≈ 3°
     are degenerate."""
@@ -149,7 +152,8 @@ class TargetTrack:
     path: np.ndarray | None = None
     """(T,) int8 index into :data:`TARGET_PATHS`: how ``d`` was built (0 = no target)."""
     degenerate: np.ndarray | None = None
-    """(T,) bool: the paper's frame was degenerate (whether or not the palm fallback saved it)."""
+    """(T,) bool: the paper's frame was degenerate (whether or not the palm fallback saved it): the
+    jaw line along ``d`` or shorter than ``min_mcp_distance_m``."""
 
 
 def hand_tool_rotation(thumb_jaw: Literal["moving", "fixed"] = "moving") -> np.ndarray:
@@ -204,8 +208,10 @@ def hand_frames(
     p2, p5 = p_m[:, THUMB_MCP], p_m[:, INDEX_MCP]
     c = 0.5 * (p2 + p5)
     line, width = _unit(p5 - p2)
-    if config.jaw_axis == "knuckles":
-        line = np.where(valid[:, PINKY_MCP, None], _unit(p_m[:, PINKY_MCP] - p5)[0], line)
+    if config.jaw_axis == "knuckles":  # the jaw line's baseline is then the knuckle row
+        knuckle_line, knuckle_width = _unit(p_m[:, PINKY_MCP] - p5)
+        line = np.where(valid[:, PINKY_MCP, None], knuckle_line, line)
+        width = np.where(valid[:, PINKY_MCP], knuckle_width, width)
     thumb_base = THUMB_CMC if config.thumb_base == "cmc" else THUMB_MCP
     tips = valid[:, THUMB_TIP] & valid[:, INDEX_TIP] & valid[:, thumb_base]
     u_thumb, _ = _unit(p_m[:, THUMB_TIP] - p_m[:, thumb_base])
@@ -214,9 +220,10 @@ def hand_frames(
     d_wrist, _ = _unit(c - p_m[:, WRIST])
     d = np.where(tips[:, None], d_tips, d_wrist)
     _, sin_angle = _unit(_cross(line, d))
-    base_ok = valid[:, THUMB_MCP] & valid[:, INDEX_MCP] & (width >= config.min_mcp_distance_m)
+    mcps = valid[:, THUMB_MCP] & valid[:, INDEX_MCP]
+    base_ok = mcps & (width >= config.min_mcp_distance_m)
     ok = base_ok & (tips | valid[:, WRIST])
-    degenerate = ok & ~(sin_angle >= config.min_sin_angle)
+    degenerate = (ok & ~(sin_angle >= config.min_sin_angle)) | (mcps & (tips | valid[:, WRIST]) & ~base_ok)
     ok &= sin_angle >= config.min_sin_angle
     path = np.where(ok, np.where(tips, PATH_TIPS, PATH_WRIST), PATH_NONE).astype(np.int8)
     if config.degenerate_fallback == "palm":

@@ -154,9 +154,19 @@ def test_fallbacks_and_rejections() -> None:
         mask = ALL.copy()
         mask[missing] = False
         assert gripper_target_from_landmarks(p, mask) is None
+    # MediaPipe's palm view puts the thumb MCP onto the index MCP: the knuckle row still gives the
+    # jaw line (a target); the paper's thumb → index line has no length (degenerate, none).
+    thumb_on_index = p.copy()
+    thumb_on_index[2] = thumb_on_index[5] + 1e-4
+    assert gripper_target_from_landmarks(thumb_on_index, ALL) is not None
+    paper_line = HandPoseConfig(jaw_axis="thumb_index")
+    assert gripper_target_from_landmarks(thumb_on_index, ALL, paper_line) is None
+    track = gripper_targets_from_landmarks(thumb_on_index[None], ALL[None], paper_line)
+    assert track.degenerate[0] and not track.valid[0] and track.path[0] == 0
     collapsed = p.copy()
-    collapsed[5] = collapsed[2] + 1e-4
+    collapsed[17] = collapsed[5] + 1e-4  # no knuckle row
     assert gripper_target_from_landmarks(collapsed, ALL) is None
+    assert gripper_targets_from_landmarks(collapsed[None], ALL[None]).degenerate[0]
     with pytest.raises(ValueError, match=r"\(21, 3\)"):
         gripper_target_from_landmarks(p[:20], ALL[:20])
 
@@ -202,7 +212,7 @@ def test_a_whole_track_at_once_equals_frame_by_frame() -> None:
     valid[1::6, 8] = False  # tip missing: wrist fallback
     valid[2::6, [0, 4]] = False  # tip and wrist missing: no target
     valid[3::6, 2] = False  # thumb MCP missing: no target
-    p[4::6, 5] = p[4::6, 2] + 1e-4  # collapsed MCPs: no target
+    p[4::6, 17] = p[4::6, 5] + 1e-4  # collapsed knuckle row (the jaw line): no target
     p[5::6, 4] = np.nan  # flagged valid but not finite: as if missing (wrist fallback)
     config = HandPoseConfig(tool_offset_m=(0.01, -0.02, 0.05))
     track = gripper_targets_from_landmarks(p, valid, config)
