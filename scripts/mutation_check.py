@@ -103,6 +103,19 @@ MUTATIONS = (
         ("tests/convert/retarget/test_hand_pose.py",),
     ),
     Mutation(
+        "jaw-width-thumb-index",
+        "the jaw line's length checked on thumb → index MCP whatever the jaw axis (a palm view with the "
+        "thumb MCP on the index MCP loses its target)",
+        (
+            (
+                f"{PKG}/convert/retarget/hand_pose.py",
+                "width = np.where(valid[:, PINKY_MCP], knuckle_width, width)",
+                "width = np.where(valid[:, PINKY_MCP], width, width)",
+            ),
+        ),
+        ("tests/convert/retarget/test_hand_pose.py",),
+    ),
+    Mutation(
         "bones-ignored",
         "bone depths never chosen (a joint under the palm's edge keeps the occluder's depth)",
         (
