@@ -98,6 +98,8 @@ hand_pose:
   # the paper's thumb MCP → index MCP, which on a real hand runs largely along the fingers (a
   # thumb-up fist asks for roll 77° instead of ≈ 0).
   jaw_axis: knuckles
+  # a jaw line shorter than this (the knuckle row; with thumb_index, thumb MCP → index MCP) is a
+  # degenerate frame without a target.
   min_mcp_distance_m: 0.01
   min_sin_angle: 0.05
   # cmc: the thumb's direction runs from its CMC (landmark 1) to the tip, the whole thumb; its MCP
