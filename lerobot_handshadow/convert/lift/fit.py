@@ -153,10 +153,9 @@ def fit_hands(
         candidates = np.concatenate([candidates, ends], axis=2)
     rho = candidates - F[..., 2, None]
     agree = np.nan_to_num(_band_weight(rho, config))
-    on_hand = agree > 0.0
-    z_measured = np.where(on_hand, candidates, -np.inf).max(axis=2)
-    w_use = np.where(on_hand, np.where(candidates >= z_measured[..., None], agree, 0.0), 0.0).max(axis=2)
-    w_use = w_use * shaped[:, None]
+    farthest = np.where(agree > 0.0, candidates, -np.inf).argmax(axis=2)[..., None]  # on the hand
+    z_measured = np.take_along_axis(candidates, farthest, axis=2)[..., 0]
+    w_use = np.take_along_axis(agree, farthest, axis=2)[..., 0] * shaped[:, None]
     consistent = w_use >= 0.5
     residual = np.where(w_use > 0.0, z_measured - F[..., 2], np.where(has_depth, zc - F[..., 2], np.nan))
 

@@ -221,9 +221,10 @@ def hand_frames(
     d = np.where(tips[:, None], d_tips, d_wrist)
     _, sin_angle = _unit(_cross(line, d))
     mcps = valid[:, THUMB_MCP] & valid[:, INDEX_MCP]
+    has_d = mcps & (tips | valid[:, WRIST])
     base_ok = mcps & (width >= config.min_mcp_distance_m)
-    ok = base_ok & (tips | valid[:, WRIST])
-    degenerate = (ok & ~(sin_angle >= config.min_sin_angle)) | (mcps & (tips | valid[:, WRIST]) & ~base_ok)
+    ok = base_ok & has_d
+    degenerate = (ok & ~(sin_angle >= config.min_sin_angle)) | (has_d & ~base_ok)
     ok &= sin_angle >= config.min_sin_angle
     path = np.where(ok, np.where(tips, PATH_TIPS, PATH_WRIST), PATH_NONE).astype(np.int8)
     if config.degenerate_fallback == "palm":
