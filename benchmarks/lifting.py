@@ -128,15 +128,19 @@ def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.rad2deg(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
 
 
-def lift_errors(p_est: np.ndarray, p_true: np.ndarray) -> dict[str, str]:
-    err = np.linalg.norm(p_est - p_true, axis=2) * 1e3
+def group_stats(values: np.ndarray) -> dict[str, str]:
+    """Median / p90 of per-landmark ``values`` (N, 21) over each of :data:`GROUPS` (NaN left out)."""
     out = {}
     for name, idx in GROUPS.items():
-        e = err[:, idx]
+        e = values[:, idx]
         e = e[np.isfinite(e)]
         out[name] = f"{np.median(e):.1f} / {np.percentile(e, 90):.1f}" if e.size else "—"
-    out["landmarks lifted"] = f"{np.isfinite(err).mean():.1%}"
     return out
+
+
+def lift_errors(p_est: np.ndarray, p_true: np.ndarray) -> dict[str, str]:
+    err = np.linalg.norm(p_est - p_true, axis=2) * 1e3
+    return {**group_stats(err), "landmarks lifted": f"{np.isfinite(err).mean():.1%}"}
 
 
 def lifting_alone(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
@@ -174,15 +178,10 @@ def skin_depths(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
     n = min(len(world), len(truth.t_s))
     found = np.flatnonzero(np.isfinite(world[:n]).all(axis=(1, 2)))
     z = np.stack([sample_depth(truth.uv_px[t], depth[t], DeprojectConfig()) for t in found])
-    behind = (truth.p_cam_m[found][..., 2] - z) * 1e3
+    behind = group_stats((truth.p_cam_m[found][..., 2] - z) * 1e3)
     offset = np.asarray(LiftConfig().surface_offset_m) * 1e3
-    out = {}
-    for name, idx in GROUPS.items():
-        e = behind[:, idx]
-        e = e[np.isfinite(e)]
-        out[name] = {"joint behind the seen surface (mm)": f"{np.median(e):.1f} / {np.percentile(e, 90):.1f}",
-                     "offset (mm)": f"{np.median(offset[idx]):.1f}"}
-    return out
+    return {name: {"joint behind the seen surface (mm)": behind[name],
+                   "offset (mm)": f"{np.median(offset[idx]):.1f}"} for name, idx in GROUPS.items()}
 
 
 def perturbed_true_shape(p_cam_m: np.ndarray, rng: np.random.Generator, noise_m: float = 0.003) -> np.ndarray:

@@ -135,7 +135,6 @@ def test_lift_fit_in_pass_one_places_the_shape_on_the_depth(converted_dataset, t
     assert obs.lift_consistent[det].mean() > 0.9 and obs.landmark_valid[det].all()
 
 
-
 def test_bone_samples_read_the_full_frame_s_depth(converted_dataset) -> None:
     """``lift.bone_samples: 3``: pass 1's and the live mode's bone depths (``bone_depths``, aligned at
     the sample pixels only, several frames per call) equal the full-frame alignment's depth there."""

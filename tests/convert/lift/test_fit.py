@@ -43,6 +43,16 @@ def _detector_shape(p_cam_m: np.ndarray, rng: np.random.Generator, noise_m: floa
     return np.array(out)
 
 
+def _exact_hand() -> tuple[Intrinsics, np.ndarray, np.ndarray, np.ndarray]:
+    """A hand 0.45 m in front of a pinhole camera, its pixels (21, 2), the depth of the skin over
+    each joint (21,) (along the optical axis ≈ along the ray here) and, as the detector's shape, the
+    hand itself centred (21, 3): a fit with nothing to get wrong."""
+    intr = Intrinsics(width=640, height=480, fx=615.0, fy=615.0, cx=319.5, cy=239.5)
+    p_cam = anatomical_hand(0.5) @ _rotation(np.random.default_rng(3)).T + np.array([0.0, 0.0, 0.45])
+    uv = p_cam[:, :2] / p_cam[:, 2:] * 615.0 + np.array([319.5, 239.5])
+    return intr, uv, p_cam[:, 2] - np.asarray(SURFACE_OFFSET_M), p_cam - p_cam.mean(axis=0)
+
+
 @pytest.fixture(scope="module")
 def rendered():
     """Five rendered frames of the sample motion (the block held in two of them) and their truth."""
@@ -154,11 +164,7 @@ def test_depth_behind_the_fitted_hand_is_the_shape_s_error_in_front_an_occluder(
     hand is kept (the shape is short there, as MediaPipe's thumb often is: 40 mm thumb tip → index
     MCP against 76 mm on the built-in sample), 3 cm in front (an occluder) and 10 cm behind (the
     table past a depth edge) are flagged. ``behind_m = consistency_m`` makes the test symmetric."""
-    intr = Intrinsics(width=640, height=480, fx=615.0, fy=615.0, cx=319.5, cy=239.5)
-    p_cam = anatomical_hand(0.5) @ _rotation(np.random.default_rng(3)).T + np.array([0.0, 0.0, 0.45])
-    uv = p_cam[:, :2] / p_cam[:, 2:] * 615.0 + np.array([319.5, 239.5])
-    skin_z = p_cam[:, 2] - np.asarray(SURFACE_OFFSET_M)  # along the optical axis ≈ along the ray here
-    shape = p_cam - p_cam.mean(axis=0)
+    intr, uv, skin_z, shape = _exact_hand()
     cases = {0.03: True, -0.03: False, 0.10: False}
     z = np.tile(skin_z, (len(cases), 1))
     z[:, 4] += list(cases)
@@ -176,11 +182,7 @@ def test_a_depth_crossing_the_band_s_edge_moves_the_landmark_continuously() -> N
     at the band's front edge (15 mm) it passes from its measured depth to the hand's. With the
     default ramp (5 mm) no step moves it more than 2.5 mm (measured 1.75); with a hard edge one jumps
     ≥ 10 mm (measured 15.7)."""
-    intr = Intrinsics(width=640, height=480, fx=615.0, fy=615.0, cx=319.5, cy=239.5)
-    p_cam = anatomical_hand(0.5) @ _rotation(np.random.default_rng(3)).T + np.array([0.0, 0.0, 0.45])
-    uv = p_cam[:, :2] / p_cam[:, 2:] * 615.0 + np.array([319.5, 239.5])
-    skin_z = p_cam[:, 2] - np.asarray(SURFACE_OFFSET_M)
-    shape = p_cam - p_cam.mean(axis=0)
+    intr, uv, skin_z, shape = _exact_hand()
     front_m = np.arange(0.005, 0.025, 0.00025)
     z = np.tile(skin_z, (len(front_m), 1))
     z[:, INDEX_TIP] -= front_m
