@@ -52,6 +52,7 @@ from lerobot_handshadow.convert.hands.replay_detector import ReplayDetector, sav
 from lerobot_handshadow.convert.lift import LiftConfig, fit_hands
 from lerobot_handshadow.convert.lift.bones import bone_sample_pixels
 from lerobot_handshadow.convert.lift.hands import bone_depths
+from lerobot_handshadow.convert.lift.skin import seen_skin_depth_m
 from lerobot_handshadow.convert.pipeline import ConversionError, retarget_recording
 from lerobot_handshadow.convert.quality import evaluate_episode
 from lerobot_handshadow.convert.recording.bag_reader import open_recording
@@ -173,15 +174,20 @@ def lifting_alone(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
 def skin_depths(bag: Path, truth: SampleTruth) -> dict[str, dict[str, str]]:
     """How far each landmark group's joint centre lies behind the surface the camera sees at its true
     pixel (true depth − measured depth, 5×5 window median; median / p90, mm), beside the
-    view-independent skin offset the lift adds (``lift.surface_offset_m``)."""
+    view-independent skin offset (``lift.surface_offset_m``) and the skin depth the default
+    ``skin_model: view`` gives the true pose (``lift.skin``, along the optical axis)."""
     _, world, depth, _ = detections(bag)
     n = min(len(world), len(truth.t_s))
     found = np.flatnonzero(np.isfinite(world[:n]).all(axis=(1, 2)))
     z = np.stack([sample_depth(truth.uv_px[t], depth[t], DeprojectConfig()) for t in found])
     behind = group_stats((truth.p_cam_m[found][..., 2] - z) * 1e3)
     offset = np.asarray(LiftConfig().surface_offset_m) * 1e3
+    p_true = truth.p_cam_m[found]
+    rays = p_true / np.linalg.norm(p_true, axis=2, keepdims=True)
+    view = group_stats(seen_skin_depth_m(p_true, rays, LiftConfig()) * rays[..., 2] * 1e3)
     return {name: {"joint behind the seen surface (mm)": behind[name],
-                   "offset (mm)": f"{np.median(offset[idx]):.1f}"} for name, idx in GROUPS.items()}
+                   "offset (mm)": f"{np.median(offset[idx]):.1f}",
+                   "view model, true pose (mm)": view[name]} for name, idx in GROUPS.items()}
 
 
 def perturbed_true_shape(p_cam_m: np.ndarray, rng: np.random.Generator, noise_m: float = 0.003) -> np.ndarray:
@@ -415,7 +421,8 @@ def main() -> None:
     print("\n### 1b. How deep each joint lies under the surface the camera sees (true pixels)\n")
     out["skin_depths"] = skin_depths(bag, truth)
     rows = [[name, *col.values()] for name, col in out["skin_depths"].items()]
-    print(markdown_table(["", "joint behind the seen surface (mm)", "lift offset (mm)"], rows))
+    print(markdown_table(["", "joint behind the seen surface (mm)", "fixed offset (mm)",
+                          "view model on the true pose (mm)"], rows))
     print("\n### 2. End to end, real MediaPipe model, rendered sample (error median / p90 vs truth)\n")
     out["end_to_end"] = {name: end_to_end(convert(bag, cfg())[0], truth)
                          for name, cfg in (("old (depth)", old_config), ("new (fit)", new_config),

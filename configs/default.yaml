@@ -166,6 +166,33 @@ lift:
   # away: the detector's shape is wrong there). depth: the paper's per-landmark deprojection
   # (deproject: section), bit for bit as before; with hand_pose.degenerate_fallback: none as well,
   # the whole conversion is the paper's.
+  # the skin seen from the back of the hand (skin_model: view): the thumb's CMC and MCP lie palmar
+  # of the knuckle plane, a hand's thickness under the back of the palm (per landmark 0..20, m;
+  # source in config_lift.py); it takes over from surface_offset_m as the cosine between the ray
+  # and the fitted palm's palmar normal rises from 0 to back_full_cos.
+  back_full_cos: 0.5
+  back_offset_m:
+  - 0.018
+  - 0.03
+  - 0.02
+  - 0.01
+  - 0.008
+  - 0.013
+  - 0.009
+  - 0.008
+  - 0.007
+  - 0.013
+  - 0.009
+  - 0.008
+  - 0.007
+  - 0.012
+  - 0.0085
+  - 0.0075
+  - 0.0065
+  - 0.011
+  - 0.008
+  - 0.007
+  - 0.006
   behind_m: 0.05
   # bone_samples depth pixels along each bone (0 = off, else >= 3); a bone whose samples
   # (+ offsets) lie within bone_flat_m of a line gives its two joints a candidate depth, and a
@@ -174,6 +201,19 @@ lift:
   # MediaPipe's pixels it adds jerk and little accuracy (see config_lift.py).
   bone_flat_m: 0.004
   bone_samples: 0
+  # landmarks whose bones are cylinders for skin_model: view (thumb IP and tip, DIPs, tips): a
+  # bone coming towards the camera is seen r / sin(angle to the ray) before its joint.
+  capsule_landmarks:
+  - 3
+  - 4
+  - 7
+  - 8
+  - 11
+  - 12
+  - 15
+  - 16
+  - 19
+  - 20
   completion_sigma_m: 0.02
   consistency_m: 0.015
   iterations: 5
@@ -188,10 +228,14 @@ lift:
   # a ramp soft_m wide across each edge of that band: a landmark whose depth lies near an edge
   # takes a blend of its measured and the hand's depth, so crossing the edge moves it continuously
   # (no frame-to-frame jump).
+  # view (default): each landmark's measured depth gets the skin depth of the fitted hand's pose
+  # (a curled fingertip under its own distal bone, the thumb's base under the back of the palm;
+  # lift/skin.py); fixed: surface_offset_m whatever the view. The fit itself uses surface_offset_m.
+  skin_model: view
   soft_m: 0.005
-  # skin → joint centre along the ray, per landmark 0..20 (wrist; thumb CMC, MCP, IP, tip; index,
-  # middle, ring, little MCP, PIP, DIP, tip): half the finger / knuckle / wrist thickness of an
-  # adult hand (sources in config_lift.py).
+  # skin → joint centre along the ray for a joint seen broadside, per landmark 0..20 (wrist; thumb
+  # CMC, MCP, IP, tip; index, middle, ring, little MCP, PIP, DIP, tip): half the finger / knuckle /
+  # wrist thickness of an adult hand (sources in config_lift.py).
   surface_offset_m:
   - 0.018
   - 0.015

@@ -128,6 +128,30 @@ MUTATIONS = (
         ("tests/convert/lift/test_fit.py",),
     ),
     Mutation(
+        "skin-bone-away",
+        "a bone running away from the camera (not towards it) hides its joint's skin",
+        (
+            (
+                f"{PKG}/convert/lift/skin.py",
+                "along = np.where(cos > 0.0,",
+                "along = np.where(cos < 0.0,",
+            ),
+        ),
+        ("tests/convert/lift/test_skin.py", "tests/convert/lift/test_fit.py"),
+    ),
+    Mutation(
+        "skin-back-from-palm",
+        "the back of the hand's offsets are applied when the palm faces the camera",
+        (
+            (
+                f"{PKG}/convert/lift/skin.py",
+                "w_back = np.clip(cos_back / config.back_full_cos, 0.0, 1.0)",
+                "w_back = np.clip(-cos_back / config.back_full_cos, 0.0, 1.0)",
+            ),
+        ),
+        ("tests/convert/lift/test_skin.py", "tests/convert/lift/test_fit.py"),
+    ),
+    Mutation(
         "band-hard-edge",
         "the consistency band's edges are steps again (a residual crossing one makes the landmark jump)",
         (

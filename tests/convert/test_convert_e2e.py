@@ -16,11 +16,11 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.motors import MotorNormMode
 from lerobot_units import lerobot_actions
 from replay_helpers import dataset_columns
+from synthetic_recordings import skin_depth_m
 
 from lerobot_handshadow.camera.model import load_camera_model
 from lerobot_handshadow.convert.__main__ import collect_bags, main
 from lerobot_handshadow.convert.config import ConvertConfig
-from lerobot_handshadow.convert.lift.config_lift import SURFACE_OFFSET_M
 from lerobot_handshadow.convert.pipeline import convert_recordings
 from lerobot_handshadow.convert.retarget.trajectory import Trajectory
 from lerobot_handshadow.robot.so101 import ACTION_NAMES, action_limits
@@ -405,7 +405,7 @@ def test_depth_video_and_simulated_view(converted_dataset, tmp_path: Path) -> No
     frame = dataset[row]
     depth_m = frame[depth_key].numpy().squeeze() / 1000.0  # LeRobot decodes depth in millimetres
     u, v = np.rint(truth.uv_px[kept[row], 0]).astype(int)  # the wrist
-    skin_m = truth.p_cam_m[kept[row], 0, 2] - SURFACE_OFFSET_M[0]  # the fixture's depth is the skin's
+    skin_m = skin_depth_m(truth.p_cam_m[kept[row]])[0]  # the fixture's depth is the skin's
     assert depth_m[v, u] == pytest.approx(skin_m, abs=0.005)
     sim_first, sim_mid = dataset[0][sim_key].numpy(), frame[sim_key].numpy()
     assert sim_first.std() > 0.01 and np.abs(sim_first - sim_mid).mean() > 0.002  # the arm moved

@@ -120,8 +120,8 @@ def test_lift_depth_is_the_paper_path_whatever_the_detector_gives(converted_data
 
 
 def test_lift_fit_in_pass_one_places_the_shape_on_the_depth(converted_dataset, tmp_path) -> None:
-    """The fixture's depth is the skin over each landmark (its centre depth less the default surface
-    offsets) on a disc, so the default fit must reproduce the truth closely: measured median
+    """The fixture's depth is the skin over each landmark (its centre depth less the default skin
+    depth of the true pose) on a disc, so the default fit must reproduce the truth closely: measured median
     0.31 mm (bound 2 mm), 99.4 % of landmarks consistent, every detected frame accepted, the frames
     without a hand NO_HAND."""
     world = _with_world_landmarks(converted_dataset, tmp_path / "world.json")

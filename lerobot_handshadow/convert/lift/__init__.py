@@ -8,6 +8,7 @@ per-frame :class:`LiftStatus`. :class:`LiftConfig` (``lift:`` in the YAML) selec
 paper's per-landmark deprojection (``method: depth``).
 
 Modules: :mod:`.config_lift` (the configuration and the surface offsets), :mod:`.fit` (the fit),
+:mod:`.skin` (how deep each joint lies under the skin seen in the fitted hand's pose),
 :mod:`.bones` (depth sampled along the bones, for joints hidden at their own pixel), :mod:`.hands`
 (the configured method on a batch of hands: what pass 1 and the live mode call).
 """

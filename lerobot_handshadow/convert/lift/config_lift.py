@@ -24,6 +24,20 @@ finger), half the hand's thickness at the knuckles (≈ 26–30 mm) for the MCPs
 on it these values leave a median depth bias of ≤ 4 mm on visible landmarks (``benchmarks/lifting.py``).
 Without them every depth-lifted landmark sits ≈ 1 cm in front of its joint."""
 
+BACK_OFFSET_M: tuple[float, ...] = (
+    SURFACE_OFFSET_M[0], 0.030, 0.020, *SURFACE_OFFSET_M[3:],
+)
+"""The same distance when the camera sees the back of the hand (:mod:`.skin`): the thumb's CMC and
+MCP lie palmar of the knuckle plane, under the back of the palm and its edge, so the skin seen at
+their pixels is the hand's thickness above them. Source: that geometry on the built-in sample's
+rendered hand (the CMC 14 mm palmar of the knuckle plane, under a palm 13.5 mm thick on each side:
+``benchmarks/lifting.py`` section 1b measures 34 mm at the CMC and 22 mm at the MCP, p50), rounded
+down. Every other landmark as ``SURFACE_OFFSET_M``."""
+
+CAPSULE_LANDMARKS: tuple[int, ...] = (3, 4, 7, 8, 11, 12, 15, 16, 19, 20)
+"""The thumb's IP and tip, every DIP and tip: the joints of the distal bones, which curl away from a
+camera above the hand (:mod:`.skin`)."""
+
 
 @dataclass(frozen=True)
 class LiftConfig:
@@ -43,7 +57,19 @@ class LiftConfig:
 
     method: Literal["fit", "depth"] = "fit"
     surface_offset_m: tuple[float, ...] = SURFACE_OFFSET_M
-    """Per-landmark skin → joint-centre distance along the viewing ray (21 values, m)."""
+    """Per-landmark skin → joint-centre distance along the viewing ray (21 values, m), seen broadside."""
+    skin_model: Literal["view", "fixed"] = "view"
+    """``view``: each landmark's measured depth gets the skin depth of the fitted hand's pose
+    (:mod:`.skin`: a bone pointing at the camera, the back of the hand towards it); ``fixed``:
+    ``surface_offset_m`` whatever the view. The fit itself always places the hand with
+    ``surface_offset_m`` (the pose the view model reads must not depend on it)."""
+    back_offset_m: tuple[float, ...] = BACK_OFFSET_M
+    """Skin → joint-centre distance (21 values, m) when the back of the hand faces the camera."""
+    back_full_cos: float = 0.5
+    """``back_offset_m`` takes over from ``surface_offset_m`` linearly as the cosine between the
+    viewing ray and the fitted palm's palmar normal rises from 0 to this (0.5: 60° off the normal)."""
+    capsule_landmarks: tuple[int, ...] = CAPSULE_LANDMARKS
+    """Landmarks whose bones are modelled as cylinders (radius: the mean offset of their joints)."""
     consistency_m: float = 0.015
     """A landmark's measured depth (+ offset) within this of the fitted hand counts as consistent."""
     behind_m: float = 0.05
@@ -88,11 +114,19 @@ class LiftConfig:
             raise ValueError(
                 f"LiftConfig.behind_m ({self.behind_m}) must be at least consistency_m ({self.consistency_m})"
             )
-        offsets = self.surface_offset_m
-        if len(offsets) != NUM_LANDMARKS or any(not 0.0 <= r < 0.05 for r in offsets):
+        if self.skin_model not in ("view", "fixed"):
+            raise ValueError(f"LiftConfig.skin_model must be 'view' or 'fixed', got {self.skin_model!r}")
+        for name in ("surface_offset_m", "back_offset_m"):
+            offsets = getattr(self, name)
+            if len(offsets) != NUM_LANDMARKS or any(not 0.0 <= r < 0.05 for r in offsets):
+                raise ValueError(
+                    f"LiftConfig.{name} needs {NUM_LANDMARKS} values in [0, 0.05) m, got {offsets}"
+                )
+        if not 0.0 < self.back_full_cos <= 1.0:
+            raise ValueError(f"LiftConfig.back_full_cos must be in (0, 1], got {self.back_full_cos}")
+        if any(not 0 <= i < NUM_LANDMARKS for i in self.capsule_landmarks):
             raise ValueError(
-                f"LiftConfig.surface_offset_m needs {NUM_LANDMARKS} values in [0, 0.05) m, got "
-                f"{self.surface_offset_m}"
+                f"LiftConfig.capsule_landmarks must be landmark indices 0..20, got {self.capsule_landmarks}"
             )
         for name in ("consistency_m", "soft_m", "robust_m", "completion_sigma_m", "bone_flat_m"):
             if not getattr(self, name) > 0.0:

@@ -8,9 +8,11 @@ skin → joint-centre offset and ``W`` the detector's shape (MediaPipe world lan
 2. a similarity ``F = s·R·W + t`` fitted to the ``Q_i`` by iteratively reweighted Umeyama
    (Tukey weights, scale ``robust_m``), each landmark also pulled onto its own pixel ray with
    weight ``ray_weight`` (so a landmark without usable depth still constrains the rotation);
-3. the landmark's measured centre depth: the farthest of its own ``Q_i,z`` and the depths its
-   bones' visible surfaces extrapolate to (:mod:`.bones`, when given) that lies on
-   the fitted hand, ``−consistency_m < ρ_i < behind_m`` with ``ρ_i`` = measured − ``F_i,z`` (an
+3. the landmark's measured centre depth: the farthest of its own depth plus the skin depth the
+   fitted hand's pose gives it (:mod:`.skin` with ``skin_model: view``: a curled fingertip under
+   its own distal bone, the thumb's base under the back of the palm; else ``Q_i,z``) and the
+   depths its bones' visible surfaces extrapolate to (:mod:`.bones`, when given) that lies on the
+   fitted hand, ``−consistency_m < ρ_i < behind_m`` with ``ρ_i`` = measured − ``F_i,z`` (an
    occluder lies in front; a surface behind the fitted hand is the shape's error, not the
    depth's), and its agreement ``a_i``: 1 inside that band, 0 outside, a ramp ``soft_m`` wide
    across each edge; the landmark is consistent when ``a_i ≥ 0.5`` (the band's edge);
@@ -33,6 +35,7 @@ import numpy as np
 from lerobot_handshadow.camera.lens import pixel_rays
 from lerobot_handshadow.convert.lift.bones import BONES, bone_end_depths, bone_sample_pixels
 from lerobot_handshadow.convert.lift.config_lift import LiftConfig
+from lerobot_handshadow.convert.lift.skin import seen_skin_depth_m
 from lerobot_handshadow.types import NUM_LANDMARKS, Intrinsics
 
 
@@ -139,6 +142,8 @@ def fit_hands(
         target = np.where((tukey > 0.0)[..., None], Q, on_ray)
         s, R, t = _umeyama(W, target, np.maximum(tukey, config.ray_weight) + 1e-9)
     F = _apply(s, R, t, W)
+    if config.skin_model == "view":
+        zc = np.where(has_depth, z, 0.0) + seen_skin_depth_m(F, x_unit, config) / x_norm
     candidates = np.where(has_depth, zc, np.nan)[..., None]
     if bone_depth_m is not None:
         bone_depth_m = np.asarray(bone_depth_m, dtype=np.float64)

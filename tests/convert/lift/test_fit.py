@@ -111,10 +111,11 @@ def test_an_occluded_fingertip_is_flagged_and_placed_by_the_shape(rendered) -> N
 
 def test_a_joint_under_the_palm_s_edge_takes_its_bones_visible_surface(rendered) -> None:
     """Seen from the stand, the thumb MCP projects onto the palm's edge, whose surface lies ≈ 2 cm
-    in front of the joint: within the consistency band, so its own depth is kept, ≈ 9 mm too near.
-    Its proximal phalanx is visible: sampled along the bone and extrapolated, it puts the joint
-    within a few mm. Measured over the five frames: thumb MCP median 8.8 mm without the bones, 3.1
-    with; the whole hand 3.89 → 2.94 mm. Bounds: 6 mm and 0.6× for the thumb MCP, no worse overall."""
+    in front of the joint: within the consistency band, so with the view-independent skin offset
+    (``skin_model: fixed``) its own depth is kept, ≈ 9 mm too near. Its proximal phalanx is
+    visible: sampled along the bone and extrapolated, it puts the joint within a few mm. Measured
+    over the five frames: thumb MCP median 8.8 mm without the bones, 3.1 with; the whole hand 3.89 →
+    2.94 mm. Bounds: 6 mm and 0.6× for the thumb MCP, no worse overall."""
     config, truth, frames = rendered
     z = np.stack([sample_depth(truth.uv_px[k], f.depth_m) for k, f in enumerate(frames)])
     px = bone_sample_pixels(truth.uv_px, 3)
@@ -123,7 +124,8 @@ def test_a_joint_under_the_palm_s_edge_takes_its_bones_visible_surface(rendered)
     shapes = _detector_shape(truth.p_cam_m, np.random.default_rng(0))
     errors = {}
     for label, bone_depth in (("own", None), ("bones", bones)):
-        fitted = fit_hands(truth.uv_px, shapes, z, config.intrinsics, LiftConfig(), bone_depth)
+        lift = LiftConfig(skin_model="fixed")
+        fitted = fit_hands(truth.uv_px, shapes, z, config.intrinsics, lift, bone_depth)
         assert (fitted.status == LiftStatus.OK).all()
         errors[label] = np.linalg.norm(fitted.p_cam_m - truth.p_cam_m, axis=2) * 1e3
     own, with_bones = np.median(errors["own"][:, THUMB_MCP]), np.median(errors["bones"][:, THUMB_MCP])
@@ -152,7 +154,9 @@ def test_no_depth_implausible_size_and_missing_shape_are_told_apart(rendered) ->
      ("surface_offset_m", (0.01,) * 20, "21 values"), ("scale_range", (1.2, 2.0), "0 < lo < 1 < hi"),
      ("min_consistent", 2, "min_depth_landmarks <= min_consistent"),
      ("bone_samples", 2, r"0 \(off\) or >= 3"), ("bone_flat_m", 0.0, "bone_flat_m"),
-     ("soft_m", 0.0, "soft_m")],
+     ("soft_m", 0.0, "soft_m"), ("skin_model", "mesh", "'view' or 'fixed'"),
+     ("back_offset_m", (0.01,) * 20, "back_offset_m needs 21 values"), ("back_full_cos", 0.0, r"\(0, 1\]"),
+     ("capsule_landmarks", (4, 21), "indices 0..20")],
 )
 def test_config_errors_name_the_key(field: str, value: object, words: str) -> None:
     with pytest.raises(ValueError, match=words):
@@ -195,3 +199,27 @@ def test_a_depth_crossing_the_band_s_edge_moves_the_landmark_continuously() -> N
         steps[label] = np.abs(np.diff(fitted.p_cam_m[:, INDEX_TIP, 2])).max() * 1e3
     print(f"largest step: ramp {steps['ramp']:.2f} mm, hard edge {steps['hard']:.2f} mm")
     assert steps["ramp"] <= 2.5 and steps["hard"] >= 10.0
+
+
+def test_the_view_s_skin_depth_lifts_the_thumb_s_base_and_the_curled_tips(rendered) -> None:
+    """The same five frames with the default ``skin_model: view``: seen from the back, the thumb's
+    CMC and MCP lie a hand's thickness under the skin at their pixels, and the curled fingertips
+    under their own distal bones (``lift.skin``). Against the fixed offsets (each landmark's error,
+    median over the frames): thumb CMC 18.5 → 7.0 mm, thumb MCP 8.8 → 1.8, tips 5.1 → 4.2, the whole
+    hand 3.8 → 2.7. Bounds: ≤ 8 mm and ≤ 0.5× at the thumb's base, the rest no worse."""
+    config, truth, frames = rendered
+    z = np.stack([sample_depth(truth.uv_px[k], f.depth_m) for k, f in enumerate(frames)])
+    shapes = _detector_shape(truth.p_cam_m, np.random.default_rng(0))
+    errors = {}
+    for model in ("fixed", "view"):
+        fitted = fit_hands(truth.uv_px, shapes, z, config.intrinsics, LiftConfig(skin_model=model))
+        assert (fitted.status == LiftStatus.OK).all()
+        errors[model] = np.median(np.linalg.norm(fitted.p_cam_m - truth.p_cam_m, axis=2) * 1e3, axis=0)
+    tips = [4, 8, 12, 16, 20]
+    for name, idx in (("thumb CMC", [1]), ("thumb MCP", [2]), ("tips", tips), ("all", slice(None))):
+        fixed, view = np.median(errors["fixed"][idx]), np.median(errors["view"][idx])
+        print(f"{name}: fixed {fixed:.1f}, view {view:.1f} mm")
+    for k in (1, 2):
+        assert errors["view"][k] <= 8.0 and errors["view"][k] <= 0.5 * errors["fixed"][k]
+    assert np.median(errors["view"][tips]) <= np.median(errors["fixed"][tips])
+    assert np.median(errors["view"]) <= np.median(errors["fixed"])
