@@ -169,8 +169,10 @@ lift:
   # the skin seen from the back of the hand (skin_model: view): the thumb's CMC and MCP lie palmar
   # of the knuckle plane, a hand's thickness under the back of the palm (per landmark 0..20, m;
   # source in config_lift.py); it takes over from surface_offset_m as the cosine between the ray
-  # and the fitted palm's palmar normal rises from 0 to back_full_cos.
-  back_full_cos: 0.5
+  # and the fitted palm's palmar normal rises from 0 to back_full_cos (1: the weight is that
+  # cosine), scaled down while the thumb's and fingers' joints lie less than palmar_full_m palmar
+  # of the knuckle plane on average (a flat hand has no side to tell).
+  back_full_cos: 1.0
   back_offset_m:
   - 0.018
   - 0.03
@@ -202,7 +204,8 @@ lift:
   bone_flat_m: 0.004
   bone_samples: 0
   # landmarks whose bones are cylinders for skin_model: view (thumb IP and tip, DIPs, tips): a
-  # bone coming towards the camera is seen r / sin(angle to the ray) before its joint.
+  # bone coming towards the camera is seen r / sin(angle to the ray) before its joint, at most
+  # capsule_max_radii radii (one finger's thickness) before it.
   capsule_landmarks:
   - 3
   - 4
@@ -214,12 +217,14 @@ lift:
   - 16
   - 19
   - 20
+  capsule_max_radii: 2.0
   completion_sigma_m: 0.02
   consistency_m: 0.015
   iterations: 5
   method: fit
   min_consistent: 5
   min_depth_landmarks: 3
+  palmar_full_m: 0.01
   ray_weight: 0.3
   robust_m: 0.03
   scale_range:

@@ -145,11 +145,35 @@ MUTATIONS = (
         (
             (
                 f"{PKG}/convert/lift/skin.py",
-                "w_back = np.clip(cos_back / config.back_full_cos, 0.0, 1.0)",
-                "w_back = np.clip(-cos_back / config.back_full_cos, 0.0, 1.0)",
+                "return sure * np.clip(cos_back / config.back_full_cos, 0.0, 1.0)",
+                "return sure * np.clip(-cos_back / config.back_full_cos, 0.0, 1.0)",
             ),
         ),
         ("tests/convert/lift/test_skin.py", "tests/convert/lift/test_fit.py"),
+    ),
+    Mutation(
+        "skin-side-from-cmc",
+        "the palmar side read from the thumb's CMC alone (MediaPipe puts it on either side of the palm)",
+        (
+            (
+                f"{PKG}/convert/lift/skin.py",
+                "p_cam_m[:, PALMAR_EVIDENCE] - wrist[:, None]",
+                "p_cam_m[:, [1]] - wrist[:, None]",
+            ),
+        ),
+        ("tests/convert/lift/test_skin.py",),
+    ),
+    Mutation(
+        "skin-no-cap",
+        "a bone seen along the ray hides its joint by any depth (no two-radii cap)",
+        (
+            (
+                f"{PKG}/convert/lift/skin.py",
+                "along = np.minimum(along, config.capsule_max_radii * radius)",
+                "along = along",
+            ),
+        ),
+        ("tests/convert/lift/test_skin.py",),
     ),
     Mutation(
         "band-hard-edge",

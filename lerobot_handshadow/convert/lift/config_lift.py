@@ -65,11 +65,23 @@ class LiftConfig:
     ``surface_offset_m`` (the pose the view model reads must not depend on it)."""
     back_offset_m: tuple[float, ...] = BACK_OFFSET_M
     """Skin → joint-centre distance (21 values, m) when the back of the hand faces the camera."""
-    back_full_cos: float = 0.5
+    back_full_cos: float = 1.0
     """``back_offset_m`` takes over from ``surface_offset_m`` linearly as the cosine between the
-    viewing ray and the fitted palm's palmar normal rises from 0 to this (0.5: 60° off the normal)."""
+    viewing ray and the fitted palm's palmar normal rises from 0 to this (1: the weight is that
+    cosine). On the built-in sample 1 rather than 0.5 gives the lower end-to-end error (wrist_flex
+    4.2 against 4.8°, ``benchmarks/lifting.py``)."""
+    palmar_full_m: float = 0.01
+    """How surely the palmar side is known: the mean height of the thumb and the fingers' joints
+    over the knuckle plane (they lie palmar) must reach this for the back offset's full weight; a
+    flat hand (no side to tell) keeps ``surface_offset_m``."""
     capsule_landmarks: tuple[int, ...] = CAPSULE_LANDMARKS
     """Landmarks whose bones are modelled as cylinders (radius: the mean offset of their joints)."""
+    capsule_max_radii: float = 2.0
+    """A bone seen along the ray hides its joint by at most this many radii (one finger's
+    thickness): ``r / sin θ`` grows fast with the fitted bone's direction error at a small ``θ``.
+    On the built-in sample 2 gives the lowest lifting-alone error (all landmarks 2.9 mm, 3.4 without
+    the cap, ``benchmarks/lifting.py``) and the lowest written jerk (wrist_flex 94 against 142
+    rad/s³ without it, the sample's MediaPipe detections replayed)."""
     consistency_m: float = 0.015
     """A landmark's measured depth (+ offset) within this of the fitted hand counts as consistent."""
     behind_m: float = 0.05
@@ -124,11 +136,14 @@ class LiftConfig:
                 )
         if not 0.0 < self.back_full_cos <= 1.0:
             raise ValueError(f"LiftConfig.back_full_cos must be in (0, 1], got {self.back_full_cos}")
+        if not self.capsule_max_radii >= 1.0:
+            raise ValueError(f"LiftConfig.capsule_max_radii must be >= 1, got {self.capsule_max_radii}")
         if any(not 0 <= i < NUM_LANDMARKS for i in self.capsule_landmarks):
             raise ValueError(
                 f"LiftConfig.capsule_landmarks must be landmark indices 0..20, got {self.capsule_landmarks}"
             )
-        for name in ("consistency_m", "soft_m", "robust_m", "completion_sigma_m", "bone_flat_m"):
+        for name in ("consistency_m", "soft_m", "robust_m", "completion_sigma_m", "bone_flat_m",
+                     "palmar_full_m"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"LiftConfig.{name} must be > 0 metres, got {getattr(self, name)}")
         if self.bone_samples != 0 and self.bone_samples < 3:

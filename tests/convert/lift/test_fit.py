@@ -205,8 +205,9 @@ def test_the_view_s_skin_depth_lifts_the_thumb_s_base_and_the_curled_tips(render
     """The same five frames with the default ``skin_model: view``: seen from the back, the thumb's
     CMC and MCP lie a hand's thickness under the skin at their pixels, and the curled fingertips
     under their own distal bones (``lift.skin``). Against the fixed offsets (each landmark's error,
-    median over the frames): thumb CMC 18.5 → 7.0 mm, thumb MCP 8.8 → 1.8, tips 5.1 → 4.2, the whole
-    hand 3.8 → 2.7. Bounds: ≤ 8 mm and ≤ 0.5× at the thumb's base, the rest no worse."""
+    median over the frames): thumb CMC 18.5 → 8.7 mm, thumb MCP 8.8 → 3.0, tips 5.1 → 1.9, the whole
+    hand 3.8 → 1.9. Bounds: ≤ 10 mm and ≤ 0.6× at the thumb's base, ≤ 0.6× at the tips, the whole
+    hand no worse."""
     config, truth, frames = rendered
     z = np.stack([sample_depth(truth.uv_px[k], f.depth_m) for k, f in enumerate(frames)])
     shapes = _detector_shape(truth.p_cam_m, np.random.default_rng(0))
@@ -220,6 +221,6 @@ def test_the_view_s_skin_depth_lifts_the_thumb_s_base_and_the_curled_tips(render
         fixed, view = np.median(errors["fixed"][idx]), np.median(errors["view"][idx])
         print(f"{name}: fixed {fixed:.1f}, view {view:.1f} mm")
     for k in (1, 2):
-        assert errors["view"][k] <= 8.0 and errors["view"][k] <= 0.5 * errors["fixed"][k]
-    assert np.median(errors["view"][tips]) <= np.median(errors["fixed"][tips])
+        assert errors["view"][k] <= 10.0 and errors["view"][k] <= 0.6 * errors["fixed"][k]
+    assert np.median(errors["view"][tips]) <= 0.6 * np.median(errors["fixed"][tips])
     assert np.median(errors["view"]) <= np.median(errors["fixed"])
