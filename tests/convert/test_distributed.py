@@ -7,6 +7,7 @@ real single-node Slurm (``slurmctld`` + ``slurmd`` on localhost, started by the 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -226,6 +227,7 @@ def slurm(tmp_path_factory: pytest.TempPathFactory):
         )
     )
     env = {**os.environ, "SLURM_CONF": str(conf), "PATH": f"{os.environ.get('PATH', '')}:/usr/sbin:/usr/bin"}
+    foreign_steps = _slurmstepd_pids()
     if subprocess.run(["pgrep", "-x", "munged"], capture_output=True).returncode != 0:
         Path("/run/munge").mkdir(parents=True, exist_ok=True)
         shutil.chown("/run/munge", "munge", "munge")
@@ -244,7 +246,19 @@ def slurm(tmp_path_factory: pytest.TempPathFactory):
     for pid_file in ("slurmd.pid", "slurmctld.pid"):
         with_pid = folder / pid_file
         if with_pid.is_file():
-            os.kill(int(with_pid.read_text()), signal.SIGTERM)
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(int(with_pid.read_text()), signal.SIGTERM)
+    # A job step still finishing outlives the daemons and would report its job id to the next Slurm
+    # started on this host ("job_complete: invalid JobId=3"), failing that Slurm's job of the same id.
+    for pid in _slurmstepd_pids() - foreign_steps:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _slurmstepd_pids() -> set[int]:
+    """The job-step daemons running on this host."""
+    found = subprocess.run(["pgrep", "-x", "slurmstepd"], capture_output=True, text=True).stdout
+    return {int(pid) for pid in found.split()}
 
 
 def test_slurm_converts_and_aggregates(
