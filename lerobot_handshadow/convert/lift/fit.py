@@ -128,7 +128,8 @@ def fit_hands(
     x_norm = np.sqrt(np.einsum("bnk,bnk->bn", x, x))
     x_unit = x / x_norm[..., None]
     has_depth = np.isfinite(z) & shaped[:, None]
-    zc = np.where(has_depth, z, 0.0) + np.asarray(config.surface_offset_m) / x_norm
+    z_seen = np.where(has_depth, z, 0.0)
+    zc = z_seen + np.asarray(config.surface_offset_m) / x_norm
     Q = x * zc[..., None]
 
     c2 = config.robust_m**2
@@ -143,7 +144,7 @@ def fit_hands(
         s, R, t = _umeyama(W, target, np.maximum(tukey, config.ray_weight) + 1e-9)
     F = _apply(s, R, t, W)
     if config.skin_model == "view":
-        zc = np.where(has_depth, z, 0.0) + seen_skin_depth_m(F, x_unit, config) / x_norm
+        zc = z_seen + seen_skin_depth_m(F, x_unit, config) / x_norm
     candidates = np.where(has_depth, zc, np.nan)[..., None]
     if bone_depth_m is not None:
         bone_depth_m = np.asarray(bone_depth_m, dtype=np.float64)
